@@ -76,6 +76,7 @@ class Targets(NamedTuple):
     rotations: np.ndarray  # (T, len(ORIENTED), 3, 3) world
     human_feet_m: dict[str, np.ndarray]  # side -> (T, 2, 3) ankle, toe (human, floor at 0)
     mapping: Mapping
+    human_m: np.ndarray  # (T, K, 3) the human's own keypoints (unscaled, floor at 0), same order
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -255,4 +256,5 @@ def map_motion(
     rot = np.stack([frames[k] @ mapping.r_star[k] for k in ORIENTED], axis=1)
     feet = {s: np.stack([pts[f"{s}_ankle"], pts[f"{s}_toe"]], axis=1) for s in ("left", "right")}
     pos = np.stack([out[k] for k in robot.keypoint_names], axis=1)
-    return Targets(float(fps), pos, rot, feet, mapping)
+    human = np.stack([hk[k] for k in robot.keypoint_names], axis=1)
+    return Targets(float(fps), pos, rot, feet, mapping, human)

@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 
 from stages.retarget.contacts import contact_phases
+from stages.retarget.fidelity import fidelity
+from stages.robot.collision import scan_contacts
 
 #: Tolerances below which a bound is not counted as violated (solver round-off).
 LIMIT_TOL_RAD = 1e-6
@@ -38,27 +40,25 @@ def floor_penetration(robot: Any, qpos: np.ndarray) -> np.ndarray:
 
 def penetration_by_body(robot: Any, qpos: np.ndarray) -> tuple[np.ndarray, list[str]]:
     """Like ``floor_penetration``, plus the MuJoCo body of the deepest geom per frame ("" if none)."""
-    import mujoco
+    scan = scan_contacts(robot, qpos)
+    return scan.floor_depth_m, scan.floor_body
 
-    model = robot.mj_model
-    data = mujoco.MjData(model)
-    planes = {i for i in range(model.ngeom) if model.geom_type[i] == mujoco.mjtGeom.mjGEOM_PLANE}
-    depth = np.zeros(qpos.shape[0])
-    bodies = [""] * qpos.shape[0]
-    for t in range(qpos.shape[0]):
-        data.qpos[:] = robot.qpos_mj(qpos[t, :3], qpos[t, 3:7], qpos[t, 7:])
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_collision(model, data)
-        for c in data.contact[: data.ncon]:
-            if (c.geom1 in planes) != (c.geom2 in planes) and -float(c.dist) > depth[t]:
-                depth[t] = -float(c.dist)
-                geom = c.geom2 if c.geom1 in planes else c.geom1
-                bodies[t] = model.body(model.geom_bodyid[geom]).name
-    return depth, bodies
+
+def self_collision_metrics(scan: Any) -> dict[str, Any]:
+    """% of frames with a (non-excluded) self-contact, and frames in contact per body pair."""
+    pairs: dict[str, int] = {}
+    for frame in scan.self_pairs:
+        for key in frame:
+            pairs[key] = pairs.get(key, 0) + 1
+    return {
+        "self_collision_frames_pct": float(100.0 * np.mean([bool(f) for f in scan.self_pairs])),
+        "self_collision_pairs_frames": dict(sorted(pairs.items(), key=lambda kv: -kv[1])),
+    }
 
 
 def motion_metrics(robot: Any, qpos: np.ndarray, fps: float) -> dict[str, float | int | str]:
-    """The metrics that need no targets: limits, joint speed, floor penetration, jerk.
+    """The metrics that need no targets: limits, joint speed, floor penetration, jerk,
+    self-collision.
 
     Used alone for trajectories without a human source (e.g. the official ``walk.csv``).
     """
@@ -68,7 +68,8 @@ def motion_metrics(robot: Any, qpos: np.ndarray, fps: float) -> dict[str, float 
     speed = np.abs(np.diff(q, axis=0)) * fps if len(q) > 1 else np.zeros((0, q.shape[1]))
     ratio = speed / lim.velocity_rad_s if len(speed) else np.zeros((1, q.shape[1]))
     jerk = np.abs(np.diff(q, n=3, axis=0)) * fps**3 if len(q) > 3 else np.zeros(1)
-    depth = floor_penetration(robot, qpos)
+    scan = scan_contacts(robot, qpos)
+    depth = scan.floor_depth_m
     return {
         "frames": int(qpos.shape[0]),
         "limit_violations": int(np.sum(excess > LIMIT_TOL_RAD)),
@@ -80,6 +81,7 @@ def motion_metrics(robot: Any, qpos: np.ndarray, fps: float) -> dict[str, float 
         "penetration_max_m": float(depth.max()),
         "penetration_frames_pct": float(100.0 * np.mean(depth > PENETRATION_FRAME_M)),
         "jerk_mean": float(jerk.mean()),
+        **self_collision_metrics(scan),
     }
 
 
@@ -89,8 +91,13 @@ def trajectory_metrics(
     fps: float,
     targets_m: np.ndarray,
     contact: np.ndarray,
-) -> dict[str, float | int | str]:
-    """All metrics of ``docs/metrics.md`` except timing (added by the caller)."""
+    human_m: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """All metrics of ``docs/metrics.md`` except timing (added by the caller).
+
+    ``human_m``: (T, K, 3) the human's own keypoints (``mapping.Targets.human_m``); when
+    given, the fidelity metrics (``fidelity.py``: limb directions, foot lift) are added.
+    """
     kp = robot_keypoints(robot, qpos)
     err = np.linalg.norm(kp - targets_m, axis=-1)
     names = list(robot.keypoint_names)
@@ -110,4 +117,5 @@ def trajectory_metrics(
         "stance_slide_max_m": float(max(slides)) if slides else 0.0,
         "stance_slide_mean_m": float(np.mean(slides)) if slides else 0.0,
         "stance_foot_speed_mean_m_s": float(speeds.mean()),
+        **(fidelity(names, kp, human_m).metrics if human_m is not None else {}),
     }

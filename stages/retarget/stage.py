@@ -95,7 +95,7 @@ class RetargetStage(Stage):
             raise StageError(f"{inputs.path}: {exc}") from None
         n = res.qpos.shape[0]
         metrics = trajectory_metrics(
-            robot, res.qpos, params.fps, res.targets.positions_m, res.contact
+            robot, res.qpos, params.fps, res.targets.positions_m, res.contact, res.targets.human_m
         )
         metrics.update(
             method="nlp",

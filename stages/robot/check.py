@@ -115,6 +115,22 @@ def jacobian_vs_fd(robot: Robot, base, quat, joints, eps: float = 1e-6) -> float
     return err
 
 
+def urdf_mesh_report(robot: Robot) -> dict[str, Any]:
+    """Mesh files the URDF names, and those a viewer cannot find from the URDF's folder.
+
+    Pinocchio's kinematics never opens them, but the URDF that ``export_mcap`` publishes
+    (and a Foxglove URDF layer given its file URL) resolves each ``filename`` relative to the
+    URDF's folder: ``package://`` URIs and missing files leave the robot without meshes.
+    """
+    import xml.etree.ElementTree as ET
+
+    urdf = robot.config.urdf_path
+    names = sorted({el.attrib["filename"] for el in ET.parse(urdf).getroot().iter("mesh")
+                    if "filename" in el.attrib})  # fmt: skip
+    bad = [n for n in names if "://" in n or not (urdf.parent / n).is_file()]
+    return {"referenced": len(names), "unresolvable": bad}
+
+
 def run_checks(robot: Robot, n_configs: int = 100, seed: int = 0) -> dict[str, Any]:
     """All agreements for one robot, as the ``robot check --json`` object."""
     t0 = time.perf_counter()

@@ -1,9 +1,10 @@
-"""``runner robot check NAME [--json]``: print a robot's model agreements.
+"""``runner robot check NAME [--json]``: print a robot's model agreements and rest-pose check;
+``runner robot frames NAME [--json]``: joint origins and axes, collision bounds.
 
 The engine loads this through the ``runner.commands`` entry point (``register``); until
 then ``python -m stages.robot.cli check qinglong --json`` runs the same code.
-Exit code 0 when every agreement is within tolerance, 1 when one is not, 2 when the
-robot cannot be loaded.
+``check`` exits 0 when every agreement is within tolerance and the rest pose is inside the
+limits and free of self-collision, 1 when not, 2 when the robot cannot be loaded.
 """
 
 from __future__ import annotations
@@ -26,16 +27,25 @@ def register(subparsers: Any) -> None:
     check.add_argument("--configs", type=int, default=100, help="random configurations (>= 100)")
     check.add_argument("--seed", type=int, default=0)
     check.set_defaults(func=run_check)
+    frames = sub.add_parser(
+        "frames", help="each joint's origin and axis (parent link, base frame); collision bounds"
+    )
+    frames.add_argument("name", help="robot name under robots/, or a path to a robot.yaml")
+    frames.add_argument("--json", action="store_true", help="print one JSON object")
+    frames.set_defaults(func=run_frames)
 
 
 def run_check(args: argparse.Namespace) -> int:
     """Run the cross-checks and print them; the return value is the exit code."""
     from stages.robot import RobotConfigError, load_robot
-    from stages.robot.check import run_checks
+    from stages.robot.check import run_checks, urdf_mesh_report
+    from stages.robot.collision import rest_pose_report
 
     try:
         robot = load_robot(args.name)
         result = run_checks(robot, n_configs=max(args.configs, 100), seed=args.seed)
+        result["rest_pose"] = rest_pose_report(robot)
+        result["urdf_meshes"] = urdf_mesh_report(robot)
     except RobotConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -43,7 +53,46 @@ def run_check(args: argparse.Namespace) -> int:
         print(json.dumps(result))
     else:
         print(format_table(robot, result))
-    return 0 if result["ok"] else 1
+    return 0 if result["ok"] and result["rest_pose"]["ok"] else 1
+
+
+def run_frames(args: argparse.Namespace) -> int:
+    """Print joint frames and collision bounds; the return value is the exit code."""
+    from stages.robot import RobotConfigError, load_robot
+    from stages.robot.frames import format_frames, robot_frames
+
+    try:
+        result = robot_frames(load_robot(args.name))
+    except RobotConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(result) if args.json else format_frames(result))
+    return 0
+
+
+def rest_pose_line(rest: dict[str, Any]) -> str:
+    """One line: the rest pose against the joint limits and self-collision."""
+    limits = (
+        "inside the joint limits" if not rest["outside_limits"] else "OUTSIDE the limits: "
+        + ", ".join(f"{j} {v:.4f} not in [{lo:.4f}, {hi:.4f}]"
+                    for j, (v, lo, hi) in rest["outside_limits"].items())
+    )  # fmt: skip
+    contacts = (
+        "no self-contact"
+        if not rest["self_contacts"]
+        else "SELF-CONTACT: "
+        + ", ".join(f"{p} ({1000 * d:.1f} mm)" for p, d in rest["self_contacts"].items())
+    )
+    excl = (
+        f"; {len(rest['excluded_pairs'])} pair(s) excluded in robot.yaml"
+        if rest["excluded_pairs"]
+        else ""
+    )
+    zero = (
+        "; touching at q = 0: " + ", ".join(rest["self_contacts_at_zero"])
+        if rest["self_contacts_at_zero"] else ""
+    )  # fmt: skip
+    return f"rest pose: {limits}, {contacts}{excl}{zero}"
 
 
 def format_table(robot: Any, result: dict[str, Any]) -> str:
@@ -78,16 +127,29 @@ def format_table(robot: Any, result: dict[str, Any]) -> str:
     if robot.config.limits:
         lines.append("* limits overridden in robot.yaml")
     lines.append("")
+    rest_ok = result.get("rest_pose", {}).get("ok", True)
+    if "rest_pose" in result:
+        lines += [rest_pose_line(result["rest_pose"])]
+    if "urdf_meshes" in result:
+        meshes = result["urdf_meshes"]
+        bad = meshes["unresolvable"]
+        lines.append(
+            f"URDF meshes: {meshes['referenced']} referenced, all found beside the URDF" if not bad
+            else f"URDF meshes: {len(bad)} of {meshes['referenced']} not found from the URDF's"
+            f" folder (e.g. {bad[0]}): exports and Foxglove will show no meshes; use paths"
+            " relative to the URDF (docs/robots.md, 'Adding a robot')"
+        )  # fmt: skip
+    lines.append("")
     lines.append(
-        "ALL AGREEMENTS WITHIN TOLERANCE"
-        if result["ok"]
-        else f"FAILED: {', '.join(result['failed'])}"
-    )
+        ("ALL AGREEMENTS WITHIN TOLERANCE" if result["ok"]
+         else f"FAILED: {', '.join(result['failed'])}")
+        + ("" if rest_ok else "; REST POSE FAILED (see the rest pose line)")
+    )  # fmt: skip
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry: ``python -m stages.robot.cli check NAME [--json]``."""
+    """Stand-alone entry: ``python -m stages.robot.cli check|frames NAME [--json]``."""
     parser = argparse.ArgumentParser(prog="python -m stages.robot.cli")
     sub = parser.add_subparsers(dest="command", required=True)
     register(sub)

@@ -128,6 +128,17 @@ class CollisionShape(_Strict):
         return self
 
 
+class CollisionExclusion(_Strict):
+    """A body pair whose self-contacts are model artefacts (they touch at rest or at zero).
+
+    Written into ``robot.mj_model`` as an MJCF ``<exclude>``, so neither the simulation nor
+    the self-collision metrics see the pair. ``reason`` says why it is an artefact.
+    """
+
+    bodies: tuple[str, str]
+    reason: str = Field(min_length=1)
+
+
 class Limb(_Strict):
     """A workspace limb: end point ``end`` moving relative to the body of ``base``."""
 
@@ -151,6 +162,7 @@ class RobotConfig(_Strict):
     pd_gains: tuple[PdRule, ...] = Field(min_length=1)
     feet: dict[Literal["left", "right"], Foot]
     collision: dict[str, CollisionShape] = {}
+    self_collision_exclude: tuple[CollisionExclusion, ...] = ()
     workspace: dict[str, Limb] = {}
 
     #: Folder of the robot.yaml; model paths are relative to it. Set by ``load_config``.

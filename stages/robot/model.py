@@ -102,11 +102,13 @@ class Robot:
         """MuJoCo model of the floor scene, with the YAML limit overrides written into it.
 
         Position overrides go to ``jnt_range``, torque overrides to ``jnt_actfrcrange``
-        (MuJoCo has no joint velocity limit). Joint names are checked against the URDF's.
+        (MuJoCo has no joint velocity limit); ``self_collision_exclude`` pairs become MJCF
+        ``<exclude>`` elements. Joint names are checked against the URDF's.
         """
-        import mujoco
-
-        model = mujoco.MjModel.from_xml_path(str(self.config.mjcf_path))
+        try:
+            model = self.mj_spec().compile()
+        except ValueError as exc:
+            raise RobotConfigError(f"{self.config.mjcf_path}: {exc}") from None
         names = {model.joint(j).name for j in range(model.njnt)}
         missing = [j for j in self.joint_names if j not in names]
         if missing:
@@ -123,6 +125,16 @@ class Robot:
                 model.jnt_actfrcrange[jid] = (-o.torque_nm, o.torque_nm)
                 model.jnt_actfrclimited[jid] = 1
         return model
+
+    def mj_spec(self) -> mujoco.MjSpec:
+        """A fresh ``MjSpec`` of the floor scene with robot.yaml's ``self_collision_exclude``
+        pairs added (for models derived from it, e.g. a fixed base; limits are not in it)."""
+        import mujoco
+
+        spec = mujoco.MjSpec.from_file(str(self.config.mjcf_path))
+        for ex in self.config.self_collision_exclude:
+            spec.add_exclude(bodyname1=ex.bodies[0], bodyname2=ex.bodies[1])
+        return spec
 
     # -------------------------------------------------------------- joint maps
     @property
@@ -354,6 +366,9 @@ class Robot:
             need_body(f"feet.{side}.body", foot.body)
         for c, shape in cfg.collision.items():
             need_body(f"collision.{c}.body", shape.body)
+        for i, ex in enumerate(cfg.self_collision_exclude):
+            for body in ex.bodies:
+                need_body(f"self_collision_exclude[{i}].bodies", body)
         joints = set(self.joint_names)
         for section, names in (("limits", cfg.limits), ("rest_pose_rad", cfg.rest_pose_rad)):
             bad = [n for n in names if n not in joints]

@@ -10,11 +10,15 @@ The reference pose can be drawn beside the robot as a translucent ghost
 and multisampling: software EGL rasterises every triangle on the CPU (Qinglong's meshes:
 ~260k mesh vertices), and those three cuts make a 480 x 352 frame ~6x cheaper (0.84 -> 0.12 s,
 measured on this machine under load). The MP4 is H.264 via imageio-ffmpeg's ffmpeg.
+After ``SLOW_RENDER_PROBE`` frames the whole video's time is estimated; above
+``SLOW_RENDER_S`` a warning (shown in the run's notes) gives the estimate and the fix.
 """
 
 from __future__ import annotations
 
 import os
+import time
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -28,6 +32,9 @@ if TYPE_CHECKING:
 
 GHOST_RGB = (0.35, 0.75, 1.0)
 GHOST_ALPHA = 0.4  # opacity of the composited ghost
+#: Frames timed before estimating the whole video; a warning when it will take longer.
+SLOW_RENDER_PROBE = 5
+SLOW_RENDER_S = 60.0
 
 
 def egl_available() -> str | None:
@@ -189,16 +196,29 @@ def render_run(
         writer.send(None)
         sheet_at = set(np.linspace(0, len(idx) - 1, max(1, sheet_frames)).round().astype(int))
         sheet: list[tuple[float, np.ndarray]] = []
+        t0 = time.perf_counter()
         for f, i in enumerate(idx):
             img = ren.frame(qpos[i], None if qpos_ref is None else qpos_ref[i])
             writer.send(np.ascontiguousarray(img))
             if f in sheet_at:
                 sheet.append((float(log.t_s[i]), img))
+            if f == SLOW_RENDER_PROBE - 1:
+                _warn_if_slow((time.perf_counter() - t0) / SLOW_RENDER_PROBE, len(idx), fps)
         writer.close()
     finally:
         ren.close()
     _contact_sheet(sheet, out_dir / "contact_sheet.png", f"{robot.name}, {sm.mode} base")
     return ["video.mp4", "contact_sheet.png"]
+
+
+def _warn_if_slow(seconds_per_frame: float, n_frames: int, fps: float) -> None:
+    """Warn (in the run's notes) when the whole video will take longer than SLOW_RENDER_S."""
+    total = seconds_per_frame * n_frames
+    if total > SLOW_RENDER_S:
+        warnings.warn(
+            f"rendering {n_frames} frames at {seconds_per_frame:.2f} s each (software EGL): about"
+            f" {total:.0f} s; lower video_fps (now {fps:g}) or render fewer items", stacklevel=2
+        )
 
 
 def _qpos(robot: Robot, base_pos_m, base_quat_wxyz, joints_rad) -> np.ndarray:

@@ -107,7 +107,7 @@ def build_model(
         raise ValueError(f"mode must be 'free', 'assisted' or 'fixed', got {mode!r}")
     base_name = robot.config.base_body
     if mode == "fixed":
-        spec = mujoco.MjSpec.from_file(str(robot.config.mjcf_path))
+        spec = robot.mj_spec()  # robot.yaml's self-collision exclusions included
         body = spec.body(base_name)
         for j in list(body.joints):
             if j.type == mujoco.mjtJoint.mjJNT_FREE:

@@ -2,7 +2,7 @@
 local process pool and on a local Dask cluster; checks that all three give the same
 trajectories byte for byte and prints clips/minute and output frames/second.
 
-    OMP_NUM_THREADS=1 python benchmarks/batch_bench.py [--jobs 2] [--end-s SECONDS]
+    python benchmarks/batch_bench.py [--jobs 2] [--end-s SECONDS]
 
 Writes outputs/benchmarks/batch_bench.json.
 """

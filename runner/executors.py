@@ -9,27 +9,14 @@ from __future__ import annotations
 import concurrent.futures as cf
 import logging
 import multiprocessing
-import os
 import signal
 from typing import Any
 
 from runner.errors import RunnerError
+from runner.threads import pin_thread_env
 from runner.worker import TaskResult, TaskSpec, execute
 
 POLL_S = 0.2
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def share_cores(jobs: int) -> None:
-    """Give each of ``jobs`` worker processes its share of the cores for BLAS/OpenMP threads.
-
-    Without this every worker's numpy starts one thread per core, and N workers on N cores
-    fight over them (measured: segmentation 2x slower under 2 processes). A value the user
-    set is kept. Workers inherit the environment when they start.
-    """
-    per_worker = str(max(1, (os.cpu_count() or 1) // jobs))
-    for var in THREAD_VARS:
-        os.environ.setdefault(var, per_worker)
 
 
 class SerialExecutor:
@@ -61,7 +48,7 @@ class ProcessExecutor(SerialExecutor):
     def __init__(self, jobs: int) -> None:
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(["runner.worker"])
-        share_cores(jobs)
+        pin_thread_env()  # inherited by the workers: one BLAS thread per task
         self.slots = jobs
         self.pool = cf.ProcessPoolExecutor(
             max_workers=jobs, mp_context=context, initializer=_ignore_sigint
@@ -119,7 +106,7 @@ class DaskExecutor(SerialExecutor):
             except OSError as exc:
                 raise RunnerError(f"--dask-address {address}: cannot connect ({exc})") from None
         else:
-            share_cores(jobs)
+            pin_thread_env()  # inherited by the local workers
             self._cluster = LocalCluster(
                 n_workers=jobs,
                 threads_per_worker=1,

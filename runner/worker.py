@@ -18,6 +18,7 @@ from runner.cache import MANIFEST, entry_dir, key_lock, new_temp_dir, publish, r
 from runner.errors import RunnerError
 from runner.plugins import StageRef
 from runner.stage import Inputs, Stage
+from runner.threads import limit_task_threads
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,7 @@ def execute(spec: TaskSpec) -> TaskResult:
             return TaskResult(spec.task_id, "cached", read_manifest(final)["out_hash"])
         tmp = new_temp_dir(cache_root, spec.key)
         try:
+            limit_task_threads()
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 _run_stage(spec, tmp)

@@ -8,7 +8,7 @@ import pytest
 from runner.errors import StageError
 from runner.stage import Inputs
 from stages.ingest.bvh_motion import read_bvh
-from stages.ingest.resample import find_gaps, resample_samples, trim
+from stages.ingest.resample import find_gaps, resample_samples, snap_to_samples, trim
 from stages.ingest.ros import read_ros
 from stages.ingest.ros_writer import write_joint_states, write_mcap, write_rosbag2
 from stages.ingest.stage import IngestStage
@@ -89,7 +89,21 @@ def test_real_pose_topic_gaps_reported():
         BAGS / "ros1/evo_ROS_example.bag", {"type": "pose", "joints": {"gt": "S-PTAM"}}, fps=10.0
     )
     assert m.joint_names == ("gt",) and m.n_frames > 100
-    assert isinstance(m.provenance["gaps_s"].get("gt", []), list)
+    # Reference: the S-PTAM stamps read with rosbags directly; a gap is a step longer than
+    # 1.5 x the median step (docs/ingest.md). S-PTAM drops frames: 115 such steps.
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([BAGS / "ros1/evo_ROS_example.bag"]) as reader:
+        conns = [c for c in reader.connections if c.topic == "S-PTAM"]
+        stamps = []
+        for conn, _, raw in reader.messages(connections=conns):
+            stamp = reader.deserialize(raw, conn.msgtype).header.stamp
+            stamps.append(stamp.sec * 10**9 + stamp.nanosec)
+    steps_s = np.diff(np.sort(stamps)) * 1e-9
+    long_steps = np.sort(steps_s[steps_s > 1.5 * np.median(steps_s)])
+    gaps = m.provenance["gaps_s"]["gt"]
+    assert len(gaps) == long_steps.size == 115
+    np.testing.assert_allclose(np.sort([b - a for a, b in gaps]), long_steps, atol=1e-9)
 
 
 def test_resampling_slerp_is_exact_for_constant_rate_turn():
@@ -105,6 +119,16 @@ def test_resampling_slerp_is_exact_for_constant_rate_turn():
     np.testing.assert_allclose(quat.canonical(out.rotations), quat.canonical(ref), atol=1e-12)
     np.testing.assert_allclose(out.positions[:, 1], 2 * out.times_s, atol=1e-12)
     assert find_gaps(np.array([0, 0.1, 0.2, 0.6, 0.7])) == [(0.2, 0.6)]
+
+
+def test_stamps_within_their_resolution_of_the_grid_are_taken_as_recorded():
+    """Stamps rounded to whole nanoseconds are the grid times: no interpolation weight;
+    a stamp a microsecond off the grid is a different instant and is interpolated."""
+    grid = np.arange(500) / 100.0
+    stamps_s = np.round(grid * 1e9) * 1e-9
+    np.testing.assert_array_equal(snap_to_samples(grid, stamps_s, 1e-9), stamps_s)
+    late = stamps_s + 1e-6
+    np.testing.assert_array_equal(snap_to_samples(grid, late, 1e-9), grid)
 
 
 def test_joint_state_becomes_trajectory(tmp_path):

@@ -80,20 +80,24 @@ def test_joint_state_bag_ingest_validate_equals_the_source_trajectory(tmp_path):
     ingested = load_trajectory(tmp_path / "outputs/ingest/wave/trajectory.npz")
     assert ingested.base_known is False and ingested.robot == "qinglong"
     assert ingested.n_frames == src.n_frames
-    np.testing.assert_allclose(ingested.joints_rad, src.joints_rad, atol=1e-9)
+    # The stamps are the frame times rounded to whole nanoseconds, below the stamps'
+    # resolution: the ingest takes each sample as recorded, bit for bit.
+    np.testing.assert_array_equal(ingested.joints_rad, src.joints_rad)
 
     direct, bag = metrics(tmp_path, "direct", "arm_wave_qinglong"), metrics(tmp_path, "bag", "wave")
     assert bag["base_known"] is False and bag["joints_missing_from_trajectory"] == []
     assert direct["fell"] is False and bag["fell"] is False
     assert bag["simulated_s"] == direct["simulated_s"] == pytest.approx(2.5, abs=0.002)
+    # Same joints, same floor placement, a deterministic simulation: the same numbers.
     for key in ("tracking_rmse_rad", "keypoint_err_root_rel_m", "base_drift_m", "torque_ratio_max"):
-        assert bag[key] == pytest.approx(direct[key], rel=1e-3, abs=1e-6), key
+        assert bag[key] == direct[key], key
     # The wave is tracked: the waving shoulder follows within a few hundredths of a radian.
     assert bag["tracking_rmse_per_joint_rad"]["J_arm_l_02"] < 0.05
     # The right arm holds the rest pose, clear of the hip; the key file starts the left arm
     # straight down (-90 deg), where its hand meets the hip: only left-arm contacts.
-    assert bag["self_collision_pairs_s"] == direct["self_collision_pairs_s"]
-    assert all("arm_l" in pair for pair in bag["self_collision_pairs_s"])
+    pairs = bag["self_collision_pairs_s"]
+    assert pairs == direct["self_collision_pairs_s"]
+    assert pairs and all("arm_l" in pair and "hip_l" in pair for pair in pairs), pairs
 
 
 def test_real_clip_ingest_retarget_validate_both_robots(tmp_path):

@@ -28,6 +28,24 @@ def uniform_grid(t0_s: float, t1_s: float, fps: float) -> np.ndarray:
     return t0_s + np.arange(n) / fps
 
 
+def snap_to_samples(query_s: np.ndarray, times_s: np.ndarray, resolution_s: float) -> np.ndarray:
+    """``query_s`` with every time closer than ``resolution_s`` to a sample time moved onto it.
+
+    Recorded time stamps have a finite resolution (ROS: integer nanoseconds), so a grid
+    time that differs from a stamp by less than that is the same instant: the sample is
+    then taken as recorded instead of being interpolated with a weight that only reflects
+    rounding.
+    """
+    query_s = np.asarray(query_s, float)
+    times_s = np.asarray(times_s, float)
+    if times_s.size == 0:
+        return query_s
+    i = np.clip(np.searchsorted(times_s, query_s), 1, max(1, times_s.size - 1))
+    left, right = times_s[i - 1], times_s[np.minimum(i, times_s.size - 1)]
+    nearest = np.where(np.abs(query_s - left) <= np.abs(right - query_s), left, right)
+    return np.where(np.abs(query_s - nearest) < resolution_s, nearest, query_s)
+
+
 def interpolate(
     times_s: np.ndarray, positions: np.ndarray, rotations: np.ndarray, query_s: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:

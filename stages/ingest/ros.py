@@ -28,13 +28,14 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from stages.ingest.errors import input_error
-from stages.ingest.resample import find_gaps, interpolate, uniform_grid
+from stages.ingest.resample import find_gaps, interpolate, snap_to_samples, uniform_grid
 from stages.motion import Motion, quat
 from stages.trajectory import RobotTrajectory
 
 TF_TYPES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
 POSE_TYPE = "geometry_msgs/msg/PoseStamped"
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
+STAMP_RESOLUTION_S = 1e-9  # ROS time stamps are integer nanoseconds
 MAPPING_KEYS = {"type", "topic", "joints", "fps"}
 
 
@@ -263,7 +264,8 @@ def _assemble(
     for k, j in enumerate(order):
         tr = tracks[joints_map[j]]
         ts = (tr.times_ns - t0) * 1e-9
-        pos[:, k], rot[:, k] = interpolate(ts, tr.positions, tr.rotations, grid_s)
+        query = snap_to_samples(grid_s, ts, STAMP_RESOLUTION_S)
+        pos[:, k], rot[:, k] = interpolate(ts, tr.positions, tr.rotations, query)
         g = find_gaps(ts)
         if g:
             gaps[j] = g
@@ -351,7 +353,7 @@ def _read_joint_state(
         raise input_error(path, None, f"{topic}: non-finite joint positions")
     rate = _pick_fps(fps, t)
     ts = (t - t[0]) * 1e-9
-    grid = uniform_grid(0.0, float(ts[-1]), rate)
+    grid = snap_to_samples(uniform_grid(0.0, float(ts[-1]), rate), ts, STAMP_RESOLUTION_S)
     cols = [names.index(b) for b in wanted.values()]
     qj = (
         np.stack([np.interp(grid, ts, q[:, c]) for c in cols], axis=1)

@@ -237,6 +237,13 @@ class Cache:
         ).fetchone()
         return (row[0], json.loads(row[1])) if row else None
 
+    def last_all(self, pipeline: str) -> dict[tuple[str, str], tuple[str, str]]:
+        """(stage, item) -> (key, parts as JSON text) of every task's last successful run."""
+        rows = self.db.execute(
+            "SELECT stage, item, key, parts FROM last WHERE pipeline=?", (pipeline,)
+        )
+        return {(stage, item): (key, parts) for stage, item, key, parts in rows}
+
     def flush(self) -> None:
         """Write pending index rows and new hash memos in one transaction."""
         new_code = list(self.code_memo.items())[self._code_memo_size :]

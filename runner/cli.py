@@ -180,14 +180,14 @@ def cmd_run(args: argparse.Namespace) -> int:
                 outcomes = scheduler.run(tasks)
             finally:
                 executor.shutdown(cancel=scheduler.interrupted)
+        ok = all(o.status in ("ran", "cached") for o in outcomes)
+        summary = {"ok": ok, "tasks": [o.as_json() for o in outcomes]}
+        if args.summary_json:
+            _write_json(args.summary_json, summary)
+        _write_json(session.pipe.outputs_dir / LAST_RUN, summary, indent=None)
+        report = _write_report(session)  # before close: provenance comes from the cache index
     finally:
         session.close()
-    ok = all(o.status in ("ran", "cached") for o in outcomes)
-    summary = {"ok": ok, "tasks": [o.as_json() for o in outcomes]}
-    if args.summary_json:
-        _write_json(args.summary_json, summary)
-    _write_json(session.pipe.outputs_dir / LAST_RUN, summary, indent=None)
-    report = _write_report(session)
     _print_summary(outcomes, time.perf_counter() - start, args)
     stderr_console().print(f"report: {report}", markup=False)
     if scheduler.interrupted:
@@ -196,19 +196,19 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _write_report(session) -> Path:
-    from runner.graph import stage_order
     from runner.report import write_report
 
-    return write_report(session.pipe.outputs_dir, session.pipe.file.name, stage_order(session.pipe))
+    return write_report(session.report_context())
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from runner.graph import stage_order
-    from runner.report import write_report
-    from runner.spec import load_pipeline
+    from runner.session import Session
 
-    pipe = load_pipeline(args.pipeline, args.overrides)
-    print(write_report(pipe.outputs_dir, pipe.file.name, stage_order(pipe)))
+    session = Session(args.pipeline, args.overrides)
+    try:
+        print(_write_report(session))
+    finally:
+        session.close()
     return 0
 
 

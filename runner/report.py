@@ -1,22 +1,39 @@
 """A static HTML report of a pipeline's results: ``outputs/report/index.html``.
 
-It knows nothing about motion: it shows the last run's summary (what ran, was cached,
-failed and why), then for every stage the scalar values of each item's ``metrics.json``
-(and other small JSON summaries) as a table, its PNG figures and its MP4 videos. Every
-link is relative and resolves under ``outputs/``, the page has no scripts and works
-offline.
+The engine knows nothing about motion. It writes the page frame, the last run's summary
+(what ran, was cached, failed and why) and, for every stage, the scalar values of each
+item's ``metrics.json`` (and other small JSON summaries) as a table, its PNG figures and
+MP4 videos. Domain packages add their own sections on top through **report extensions**:
+
+* the ``REPORT`` list (``"module"`` names) of the built-in stage package (``stages``);
+* entry points of the group ``runner.report`` of installed distributions.
+
+An extension is a module (or any object) with ``sections(ctx: ReportContext) ->
+list[Section]`` and, optionally, ``unit(key: str) -> str`` (the unit of a metric key, shown
+in the generic tables' headers). It may write extra pages and assets under
+``ctx.report_dir``; every link must stay relative so the report works from ``file://``.
+A failing extension is shown as a failed section with its one-line error; the rest of
+the report is still written.
 """
 
 from __future__ import annotations
 
 import html
+import importlib
+import importlib.metadata
 import json
 import os
+import sys
 from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from runner.plugins import BUILTIN_PACKAGE
+
 LAST_RUN = ".runner/last_run.json"
+EXTENSION_GROUP = "runner.report"
 TABLE_FILES = ("metrics.json", "summary.json", "scores.json")
 MAX_COLUMNS = 24
 MAX_IMAGES_PER_ITEM = 6
@@ -24,10 +41,11 @@ MAX_ITEMS = 200  # per stage in tables: a batch of 10,000 clips needs a summary,
 MAX_MEDIA = 36  # figures and videos per stage
 
 CSS = """
-body{font-family:system-ui,sans-serif;margin:2rem;max-width:1400px;color:#222}
-h1{font-size:1.6rem}h2{font-size:1.25rem;border-bottom:1px solid #ccc;padding-bottom:.2rem;margin-top:2.2rem}
+body{font-family:system-ui,sans-serif;margin:1.2rem 2rem;max-width:1400px;color:#222}
+h1{font-size:1.5rem;margin:.2rem 0 .6rem}
+h2{font-size:1.2rem;border-bottom:1px solid #ccc;padding-bottom:.2rem;margin-top:2rem}
 h3{font-size:1rem;margin:1.2rem 0 .4rem}
-table{border-collapse:collapse;font-size:.82rem;margin:.5rem 0;display:block;overflow-x:auto}
+table{border-collapse:collapse;font-size:.82rem;margin:.5rem 0;display:block;overflow-x:auto;max-width:100%}
 th,td{border:1px solid #ddd;padding:.25rem .5rem;text-align:right;white-space:nowrap}
 th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}
 .ran{color:#0a6}.cached{color:#666}.failed{color:#c00;font-weight:bold}.skipped{color:#a60}
@@ -35,48 +53,222 @@ th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}
 .gallery img,.gallery video{max-width:460px;border:1px solid #ddd}
 figcaption{font-size:.75rem;color:#555}
 .error{font-family:monospace;font-size:.8rem;white-space:pre-wrap}
+details>summary{cursor:pointer;font-weight:600;margin:.6rem 0}
+nav.toc{font-size:.85rem;color:#555}nav.toc a{margin-right:.8rem}
 """
 
 
-def write_report(outputs_dir: Path, pipeline_name: str, stage_order: list[str]) -> Path:
+@dataclass(frozen=True)
+class StageInfo:
+    """One stage of the pipeline as written: its type, version, params and inputs."""
+
+    name: str
+    uses: str
+    version: str
+    params: dict[str, Any]
+    input: tuple[str, ...]
+    side_inputs: dict[str, str]
+
+
+@dataclass(frozen=True)
+class Section:
+    """A block of the index page written by an extension.
+
+    ``covers``: stages this section summarises; their generic tables are folded away
+    under "All stage outputs" instead of shown open."""
+
+    title: str
+    html: str
+    anchor: str
+    covers: tuple[str, ...] = ()
+
+
+@dataclass
+class ReportContext:
+    """What an extension may read: the outputs, the pipeline's stages and the last run."""
+
+    outputs_dir: Path
+    report_dir: Path
+    pipeline_name: str
+    stages: dict[str, StageInfo]  # in dependency order
+    tasks: list[dict[str, Any]]  # the last run's tasks (``--summary-json`` rows)
+    run_ok: bool | None = None
+    root: Path = Path(".")  # the pipeline file's folder
+    datasets: frozenset[str] = frozenset()
+    task_inputs: Callable[[str, str], dict[str, Path]] = lambda stage, item: {}
+    task_key_parts: Callable[[str, str], tuple[str, dict] | None] = lambda stage, item: None
+    _status: dict[tuple[str, str], tuple[str, str]] = field(
+        default_factory=dict, init=False, repr=False
+    )
+
+    def __post_init__(self) -> None:
+        self._status = {
+            (t["stage"], t["item"]): (t["status"], t.get("error") or "") for t in self.tasks
+        }
+
+    def item_dir(self, stage: str, item: str) -> Path:
+        return self.outputs_dir / stage / item
+
+    def items(self, stage: str) -> list[str]:
+        """Item ids with an output folder under ``outputs/<stage>/``, sorted."""
+        folder = self.outputs_dir / stage
+        if not folder.is_dir():
+            return []
+        return sorted(
+            n for n in os.listdir(folder) if not n.startswith(".") and (folder / n).is_dir()
+        )
+
+    def status(self, stage: str, item: str) -> tuple[str, str] | None:
+        """(status, error) of the last run's task: ran / cached / failed / skipped."""
+        return self._status.get((stage, item))
+
+    def failure(self, stage: str, item: str) -> str | None:
+        """The error (or skip reason) when the last run's task failed or was skipped."""
+        status, error = self._status.get((stage, item), ("", ""))
+        return (error or status) if status in ("failed", "skipped") else None
+
+    def failed_items(self, stage: str) -> list[str]:
+        """Items whose task failed or was skipped in the last run (they have no outputs)."""
+        return sorted(
+            i
+            for (s, i), (st, _) in self._status.items()
+            if s == stage and st in ("failed", "skipped")
+        )
+
+    def rel(self, path: Path, page_dir: Path | None = None) -> str:
+        """A relative link from ``page_dir`` (default: the report folder) to ``path``."""
+        return os.path.relpath(path, page_dir or self.report_dir).replace(os.sep, "/")
+
+    def read_json(self, path: Path) -> Any:
+        return read_json(path)
+
+
+def write_report(ctx: ReportContext) -> Path:
     """Write ``outputs/report/index.html`` from what is in ``outputs/`` now."""
-    report_dir = outputs_dir / "report"
-    report_dir.mkdir(parents=True, exist_ok=True)
-    last = _read_json(outputs_dir / LAST_RUN) or {"ok": None, "tasks": []}
-    parts = [f"<h1>Pipeline report: {html.escape(pipeline_name)}</h1>", _summary(last)]
-    for stage in stage_order:
-        folder = outputs_dir / stage
-        if folder.is_dir():
-            parts.append(_stage_section(stage, folder, report_dir))
+    ctx.report_dir.mkdir(parents=True, exist_ok=True)
+    extensions = load_extensions()
+    sections: list[Section] = []
+    for name, ext in extensions:
+        sections += _extension_sections(name, ext, ctx)
+    unit = _unit_lookup([ext for _, ext in extensions])
+    covered = {s for section in sections for s in section.covers}
+    stage_parts = [
+        (stage, _stage_section(stage, ctx.outputs_dir / stage, ctx.report_dir, unit))
+        for stage in ctx.stages
+        if (ctx.outputs_dir / stage).is_dir()
+    ]
+    toc = "".join(
+        f"<a href='#{html.escape(s.anchor)}'>{html.escape(s.title)}</a>" for s in sections
+    )
+    parts = [
+        f"<h1>Pipeline report: {html.escape(ctx.pipeline_name)}</h1>",
+        f"<nav class='toc'>{toc}<a href='#last-run'>last run</a><a href='#stages'>all stage outputs</a></nav>",
+    ]
+    parts += [f"<section id='{html.escape(s.anchor)}'>{s.html}</section>" for s in sections]
+    parts.append(f"<section id='last-run'>{_summary(ctx.tasks, ctx.run_ok)}</section>")
+    parts.append("<section id='stages'><h2>All stage outputs</h2>")
+    for stage, body in stage_parts:
+        if stage in covered:
+            parts.append(f"<details><summary>{html.escape(stage)}</summary>{body}</details>")
+        else:
+            parts.append(f"<h3 class='stage'>{html.escape(stage)}</h3>{body}")
+    parts.append("</section>")
     page = (
         "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
-        f"<title>{html.escape(pipeline_name)} report</title><style>{CSS}</style></head>"
+        "<meta name='viewport' content='width=device-width,initial-scale=1'>"
+        f"<title>{html.escape(ctx.pipeline_name)} report</title><style>{CSS}</style></head>"
         f"<body>{''.join(parts)}</body></html>\n"
     )
-    path = report_dir / "index.html"
-    tmp = path.with_name(".index.html.tmp")
-    tmp.write_text(page, encoding="utf-8")
-    os.replace(tmp, path)
+    path = ctx.report_dir / "index.html"
+    write_atomic(path, page)
     return path
 
 
-def _read_json(path: Path) -> Any:
+def write_atomic(path: Path, text: str) -> None:
+    """Write a text file through a temp file and a rename: a reader never sees half of it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def load_extensions() -> list[tuple[str, Any]]:
+    """Every report extension: the built-in package's ``REPORT`` list, then entry points."""
+    names: list[tuple[str, str]] = []
+    try:
+        package = importlib.import_module(BUILTIN_PACKAGE)
+        names += [(n, n) for n in getattr(package, "REPORT", ())]
+    except ImportError:
+        pass
+    for ep in importlib.metadata.entry_points(group=EXTENSION_GROUP):
+        names.append((ep.name, ep.value))
+    out = []
+    for name, target in names:
+        module, _, attr = target.partition(":")
+        try:
+            obj = importlib.import_module(module.strip())
+            out.append((name, getattr(obj, attr.strip()) if attr else obj))
+        except Exception as exc:  # a broken extension must not cost the user the whole report
+            out.append((name, _Broken(f"importing {target} failed: {type(exc).__name__}: {exc}")))
+    return out
+
+
+class _Broken:
+    def __init__(self, error: str) -> None:
+        self.error = error
+
+    def sections(self, ctx: ReportContext) -> list[Section]:
+        raise RuntimeError(self.error)
+
+
+def _extension_sections(name: str, ext: Any, ctx: ReportContext) -> list[Section]:
+    try:
+        return list(ext.sections(ctx))
+    except Exception as exc:  # shown in the page and on stderr; the generic report still works
+        line = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        print(f"report: extension {name} failed: {line}", file=sys.stderr)
+        return [
+            Section(
+                f"{name} (failed)",
+                f"<h2>{html.escape(name)}</h2><p class='failed'>This report extension failed:"
+                f" <span class='error'>{html.escape(line)}</span></p>",
+                f"ext-{name}",
+            )
+        ]
+
+
+def _unit_lookup(extensions: list[Any]) -> Callable[[str], str]:
+    funcs = [ext.unit for ext in extensions if callable(getattr(ext, "unit", None))]
+
+    def unit(key: str) -> str:
+        for f in funcs:
+            try:
+                found = f(key)
+            except Exception:  # a unit is a label: never worth losing the table for
+                found = ""
+            if found:
+                return found
+        return ""
+
+    return unit
+
+
+def read_json(path: Path) -> Any:
     try:
         return json.loads(path.read_text())
     except (OSError, ValueError):
         return None
 
 
-def _summary(last: dict) -> str:
-    tasks = last.get("tasks", [])
+def _summary(tasks: list[dict], ok: bool | None) -> str:
     if not tasks:
-        return "<p>No run recorded yet: <code>runner run</code> writes the summary.</p>"
+        return "<h2>Last run</h2><p>No run recorded yet: <code>runner run</code> writes the summary.</p>"
     per_stage: dict[str, Counter] = {}
     seconds: Counter = Counter()
     for t in tasks:
         per_stage.setdefault(t["stage"], Counter())[t["status"]] += 1
         seconds[t["stage"]] += t.get("seconds") or 0.0
-    state = "succeeded" if last.get("ok") else "had failures"
+    state = "succeeded" if ok else "had failures"
     rows = "".join(
         f"<tr><td>{html.escape(s)}</td>"
         + "".join(
@@ -89,7 +281,7 @@ def _summary(last: dict) -> str:
     out = [
         f"<h2>Last run</h2><p>The last run {state}: {len(tasks)} tasks.</p>",
         "<table><tr><th>stage</th><th>ran</th><th>cached</th><th>failed</th><th>skipped</th>"
-        f"<th>seconds</th></tr>{rows}</table>",
+        f"<th>time (s)</th></tr>{rows}</table>",
     ]
     problems = [t for t in tasks if t["status"] in ("failed", "skipped") and t.get("error")]
     if problems:
@@ -106,24 +298,25 @@ def _summary(last: dict) -> str:
     return "".join(out)
 
 
-def _flatten(data: Any, prefix: str = "") -> dict[str, Any]:
+def flatten(data: Any, prefix: str = "") -> dict[str, Any]:
     """Scalar leaves of nested JSON as ``a.b.c`` keys (lists are left out)."""
     out: dict[str, Any] = {}
     if isinstance(data, dict):
         for k, v in data.items():
-            out.update(_flatten(v, f"{prefix}{k}."))
+            out.update(flatten(v, f"{prefix}{k}."))
     elif isinstance(data, (int, float, str, bool)) or data is None:
         out[prefix[:-1]] = data
     return out
 
 
-def _fmt(value: Any) -> str:
+def fmt(value: Any) -> str:
+    """A JSON scalar as escaped text: floats to 4 significant digits."""
     if isinstance(value, float):
         return f"{value:.4g}"
     return html.escape(str(value))
 
 
-def _stage_section(stage: str, folder: Path, report_dir: Path) -> str:
+def _stage_section(stage: str, folder: Path, report_dir: Path, unit: Callable[[str], str]) -> str:
     names = sorted(n for n in os.listdir(folder) if not n.startswith("."))
     items = [folder / n for n in names[:MAX_ITEMS] if (folder / n).is_dir()]
     more = (
@@ -131,16 +324,14 @@ def _stage_section(stage: str, folder: Path, report_dir: Path) -> str:
         if len(names) > len(items)
         else ""
     )
-    out = [f"<h2>{html.escape(stage)}</h2><p>{len(names)} item(s){more}.</p>"]
+    out = [f"<p>{len(names)} item(s){more}.</p>"]
     for name in TABLE_FILES:
         rows = {
-            item.name: _flatten(_read_json(item / name))
-            for item in items
-            if (item / name).is_file()
+            item.name: flatten(read_json(item / name)) for item in items if (item / name).is_file()
         }
         rows = {k: v for k, v in rows.items() if v}
         if rows:
-            out.append(_table(name, rows))
+            out.append(_table(name, rows, unit))
     media: list[str] = []
     for item in items:
         if len(media) >= MAX_MEDIA:
@@ -164,7 +355,7 @@ def _stage_section(stage: str, folder: Path, report_dir: Path) -> str:
     return "".join(out)
 
 
-def _table(name: str, rows: dict[str, dict[str, Any]]) -> str:
+def _table(name: str, rows: dict[str, dict[str, Any]], unit: Callable[[str], str]) -> str:
     columns: list[str] = []
     for values in rows.values():
         columns += [k for k in values if k not in columns]
@@ -182,11 +373,15 @@ def _table(name: str, rows: dict[str, dict[str, Any]]) -> str:
         if len(columns) > len(shown)
         else ""
     )
-    head = "".join(f"<th>{html.escape(c)}</th>" for c in shown)
+    head = "".join(f"<th>{html.escape(_with_unit(c, unit(c)))}</th>" for c in shown)
     body = "".join(
         f"<tr><td>{html.escape(item)}</td>"
-        + "".join(f"<td>{_fmt(v.get(c, ''))}</td>" for c in shown)
+        + "".join(f"<td>{fmt(v.get(c, ''))}</td>" for c in shown)
         + "</tr>"
         for item, v in rows.items()
     )
     return f"<h3>{html.escape(name)}{more}</h3><table><tr><th>item</th>{head}</tr>{body}</table>"
+
+
+def _with_unit(column: str, unit: str) -> str:
+    return f"{column} ({unit})" if unit else column

@@ -84,5 +84,48 @@ class Session:
             rows.append(PlanRow(task, "stale", key, reasons))
         return rows
 
+    def report_context(self):
+        """What the report and its extensions read (``runner.report.ReportContext``)."""
+        import json
+
+        from runner.graph import stage_order
+        from runner.report import LAST_RUN, ReportContext, StageInfo, read_json
+
+        self.cache.flush()
+        last = read_json(self.pipe.outputs_dir / LAST_RUN) or {}
+        stages = {}
+        for name in stage_order(self.pipe):
+            bound = self.bound[name]
+            stages[name] = StageInfo(
+                name=name,
+                uses=bound.spec.uses,
+                version=bound.cls.version,
+                params=bound.params.model_dump(mode="json"),
+                input=bound.spec.input,
+                side_inputs=dict(bound.spec.side_inputs),
+            )
+        keys = self.cache.last_all(self.pipeline_id)
+
+        def task_inputs(stage: str, item: str) -> dict[str, Path]:
+            task = self.tasks.get(f"{stage}@{item}")
+            return {} if task is None else {s.item: s.path for s in task.primary if s.path}
+
+        def task_key_parts(stage: str, item: str) -> tuple[str, dict] | None:
+            row = keys.get((stage, item))
+            return None if row is None else (row[0], json.loads(row[1]))
+
+        return ReportContext(
+            outputs_dir=self.pipe.outputs_dir,
+            report_dir=self.pipe.outputs_dir / "report",
+            pipeline_name=self.pipe.file.name,
+            stages=stages,
+            tasks=list(last.get("tasks", [])),
+            run_ok=last.get("ok"),
+            root=self.pipe.root,
+            datasets=frozenset(self.pipe.datasets),
+            task_inputs=task_inputs,
+            task_key_parts=task_key_parts,
+        )
+
     def close(self) -> None:
         self.cache.close()

@@ -3,6 +3,9 @@
 ``BUILTIN`` maps each stage type name to ``"module:Class"``. The engine reads this table
 to list and load built-in stages lazily, so that a pipeline imports only the stage
 modules it uses. Add one line here when you add a built-in stage.
+
+``REPORT`` lists the modules that add sections to the engine's HTML report
+(``runner.report``: a module with ``sections(ctx)`` and ``unit(key)``).
 """
 
 BUILTIN: dict[str, str] = {
@@ -22,3 +25,5 @@ BUILTIN: dict[str, str] = {
     "export_rosbag": "stages.export.stage:ExportRosbagStage",
     "export_motion_mcap": "stages.export.stage:ExportMotionMcapStage",
 }
+
+REPORT: list[str] = ["stages.report"]

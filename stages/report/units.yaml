@@ -1,0 +1,63 @@
+# The unit of every metric key the report shows (docs/metrics.md defines the keys).
+# Lookup: the exact key, then the longest matching suffix; a nested key (a.b) takes the unit
+# of its last part, else of its parent (tracking_rmse_per_joint_rad.J_knee -> rad).
+# "" means: a name or a flag, no unit. A number whose key matches nothing is shown with "?".
+keys:
+  frames: frames
+  trajectory_frames: frames
+  trajectory_fps: frames/s
+  fps_solved: frames/s
+  windows: count
+  ipopt_iterations: count
+  limit_violations: count
+  velocity_violations: count
+  stance_phases: count
+  n_steps: count
+  self_collision_contacts_max: contacts
+  max_joint_speed_ratio: × limit
+  torque_ratio_max: × limit
+  torque_ratio_p95: × limit
+  torque_ratio_max_per_joint: × limit
+  jerk_mean: rad/s³
+  seconds: s
+  realtime_factor: × real time
+  realtime_factor_cpu: × real time
+  transition_accel_ratio_max: × median
+  precision: ""
+  recall: ""
+  A: count
+  Q: count
+  M: count
+  converged: ""
+  passed: ""
+  fell: ""
+  base_known: ""
+  stopped_on_fall: ""
+  gains_raised_kp: N·m/rad
+  kp: N·m/rad
+  kd: N·m·s/rad
+  mjcf_actuators: count
+  n_frames: frames
+  n_transitions: count
+  used_columns: count
+  cost: ""
+suffixes:
+  _m: m
+  _mm: mm
+  _m_s: m/s
+  _m_s2: m/s²
+  _rad: rad
+  _rad_s: rad/s
+  _deg: deg
+  _s: s
+  _ms: ms
+  _hz: Hz
+  _pct: "%"
+  _n: N
+  _nm: N·m
+  _kg: kg
+  _bw: × body weight
+  _weight_ratio: × body weight
+  _frames: frames
+  _count: count
+  _points: points

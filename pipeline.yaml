@@ -50,6 +50,11 @@ stages:
   # --- keyframe design: the seed's arm wave, Bezier-interpolated ---
   keyframes: {uses: keyframes, params: {file: datasets/keyframes/arm_wave_qinglong.yaml}}
 
+  # --- contact-consistent inverse dynamics: is each motion physically possible? ---
+  dynamics: {uses: dynamics, input: retarget}
+  dynamics_g1: {uses: dynamics, input: retarget_g1}
+  dynamics_keyframes: {uses: dynamics, input: keyframes}
+
   # --- physics validation in MuJoCo (free floating base) ---
   # free base: does the robot stay up? videos for the synthesised sequence and the OpenLoong sample
   validate:   # Qinglong

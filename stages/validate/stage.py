@@ -78,7 +78,7 @@ class ValidateStage(Stage):
 
         from runner.errors import StageError
         from stages.robot import load_robot
-        from stages.trajectory import TRAJECTORY_FILE, load_trajectory
+        from stages.trajectory import TRAJECTORY_FILE, conform_to_robot, load_trajectory
         from stages.validate.gains import validation_gains
         from stages.validate.metrics import compute_metrics
         from stages.validate.reference import sample_reference
@@ -100,7 +100,7 @@ class ValidateStage(Stage):
         if "/" in robot_ref:
             robot_ref = str(inputs.resolve(robot_ref))
         robot = load_robot(robot_ref)
-        traj, missing = conform(traj, robot, path)
+        traj, missing = conform_to_robot(traj, robot, path)
 
         from stages.validate.placement import floor_base_height_m
 
@@ -213,45 +213,6 @@ class ValidateStage(Stage):
             )
         metrics["files"] = files
         (out_dir / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2) + "\n")
-
-
-def conform(traj, robot, path: Path):
-    """The trajectory with joints in the robot's config order; missing joints at rest.
-
-    Returns ``(trajectory, missing joint names)``; unknown joint names are an error.
-    """
-    import numpy as np
-
-    from runner.errors import StageError
-    from stages.trajectory import RobotTrajectory
-
-    unknown = [n for n in traj.joint_names if n not in robot.joint_names]
-    if unknown:
-        raise StageError(
-            f"{path}: joints {unknown} are not joints of robot {robot.name}; its joints:"
-            f" {list(robot.joint_names)} (wrong robot? set params.robot)"
-        )
-    if tuple(traj.joint_names) == tuple(robot.joint_names):
-        return traj, []
-    col = {n: i for i, n in enumerate(traj.joint_names)}
-    joints = np.tile(robot.rest_pose, (traj.n_frames, 1))
-    for j, name in enumerate(robot.joint_names):
-        if name in col:
-            joints[:, j] = traj.joints_rad[:, col[name]]
-    qpos = np.concatenate([traj.qpos[:, :7], joints], axis=1)
-    missing = [n for n in robot.joint_names if n not in col]
-    return (
-        RobotTrajectory(
-            fps=traj.fps,
-            joint_names=robot.joint_names,
-            qpos=qpos,
-            robot=robot.name,
-            base_body=traj.base_body,
-            base_known=traj.base_known,
-            provenance=traj.provenance,
-        ),
-        missing,
-    )
 
 
 def _clean(x):

@@ -1,0 +1,129 @@
+"""The ``dynamics`` stage: is a robot trajectory dynamically possible?
+
+Input: any stage writing ``trajectory.npz`` (retarget and its baselines, keyframes, a
+JointState ingest). One task per item. Outputs in ``outputs/<stage>/<item>/``:
+``metrics.json`` (docs/dynamics.md defines every key), ``dynamics.npz`` (per-frame
+wrenches, contact forces, ZMP, torques, contact state) and ``dynamics.png`` (over time,
+contact phases shaded).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pydantic import Field
+
+from runner.stage import Inputs, Params, Stage
+
+
+class DynamicsParams(Params):
+    """Params of ``dynamics``."""
+
+    mu: float = Field(default=0.8, gt=0.0)  # friction coefficient of the floor
+    robot: str = ""  # robot name or robot.yaml path; "" = the trajectory's own ``robot``
+    plots: bool = True
+
+
+class DynamicsStage(Stage):
+    """RNEA + a contact-force QP per frame: the residual base wrench, ZMP, joint torques."""
+
+    name = "dynamics"
+    version = "1"
+    Params = DynamicsParams
+    outputs = ("metrics.json", "dynamics.npz", "dynamics.png")
+    libraries = ("numpy", "pin", "proxsuite", "matplotlib", "pyyaml")
+
+    @classmethod
+    def depends_on(cls, params: DynamicsParams, root: Path) -> list[Path]:
+        from stages.robot.config import find_robot_yaml, robots_dir
+
+        if params.robot:
+            ref = root / params.robot if "/" in params.robot else params.robot
+            return [find_robot_yaml(ref).parent]
+        return [robots_dir()]  # the robot is named inside the trajectory: hash them all
+
+    def run(self, inputs: Inputs, params: DynamicsParams, out_dir: Path) -> None:
+        import numpy as np
+
+        from runner.errors import StageError
+        from stages.robot import load_robot
+        from stages.robot.dynamics import dynamics_metrics, inverse_dynamics
+        from stages.trajectory import TRAJECTORY_FILE, conform_to_robot, load_trajectory
+
+        src = inputs.path
+        path = src / TRAJECTORY_FILE if src.is_dir() else src
+        if not path.is_file():
+            raise StageError(
+                f"{path}: no {TRAJECTORY_FILE}; give dynamics a stage that writes robot"
+                " trajectories (retarget, keyframes, a JointState ingest) as its input"
+            )
+        traj = load_trajectory(path)
+        robot_ref = params.robot or traj.robot
+        if not robot_ref:
+            raise StageError(
+                f"{path}: the trajectory names no robot; set params.robot (e.g. qinglong)"
+            )
+        if "/" in robot_ref:
+            robot_ref = str(inputs.resolve(robot_ref))
+        robot = load_robot(robot_ref)
+        traj, missing = conform_to_robot(traj, robot, path)
+        if traj.n_frames < 3:
+            raise StageError(f"{path}: {traj.n_frames} frames; dynamics needs at least 3")
+        schedule = (traj.contacts, traj.foot_names) if traj.contacts is not None else None
+        try:
+            dyn = inverse_dynamics(robot, traj.qpos, traj.fps, params.mu, schedule, str(path))
+        except ValueError as exc:  # a stance schedule naming feet the robot lacks
+            raise StageError(str(exc)) from None
+
+        metrics = {
+            "item": inputs.item,
+            "robot": robot.name,
+            "trajectory_fps": traj.fps,
+            "base_known": traj.base_known,
+            "joints_missing_from_trajectory": missing,
+        }
+        metrics.update(dynamics_metrics(dyn, robot.joint_names))
+        files = ["metrics.json", "dynamics.npz"]
+        np.savez_compressed(
+            out_dir / "dynamics.npz",
+            t_s=dyn.t_s,
+            joint_names=np.array(robot.joint_names),
+            foot_names=np.array(dyn.contacts.foot_names),
+            foot_contact=dyn.contacts.foot,
+            point_contact=dyn.contacts.point,
+            point_foot=dyn.contacts.point_foot,
+            com_m=dyn.com_m,
+            needed_wrench=dyn.needed_wrench,
+            residual_wrench=dyn.residual_wrench,
+            contact_force_n=dyn.contact_force_n,
+            zmp_m=dyn.zmp_m,
+            zmp_outside_m=dyn.zmp_outside_m,
+            joint_torque_nm=dyn.joint_torque_nm,
+            torque_limit_nm=dyn.torque_limit_nm,
+            friction_use=dyn.friction_use,
+            qp_ok=dyn.qp_ok,
+        )
+        if params.plots:
+            from stages.dynamics.plots import plot_dynamics
+
+            files.append(
+                plot_dynamics(dyn, out_dir / "dynamics.png", f"{robot.name}: {inputs.item}")
+            )
+        metrics["files"] = files
+        (out_dir / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2) + "\n")
+
+
+def _clean(x):
+    """JSON-safe: numpy scalars to Python, NaN/inf to None, floats rounded to 9 digits."""
+    import math
+
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if hasattr(x, "item") and not isinstance(x, (str, bytes)):
+        x = x.item()
+    if isinstance(x, float):
+        return round(x, 9) if math.isfinite(x) else None
+    return x

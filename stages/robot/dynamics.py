@@ -13,7 +13,7 @@ same numbers. Per frame (docs/dynamics.md):
    its first six rows are the wrench the unactuated base would need, ``W`` (expressed here
    in world axes about the centre of mass, ``[F; n_G]``).
 4. **Contact forces**: one 3-D force per sole point in contact, inside the linearised
-   (inscribed, 4-sided) friction pyramid ``|f_x|, |f_y| <= mu / sqrt(2) f_z``,
+   (inscribed, 4-sided) friction pyramid ``|f_x|, |f_y| <= mu / sqrt(2) f_z``
    ``f_z >= 0``; point forces at the sole's corners keep the centre of pressure inside
    the sole. A small QP (proxsuite) picks the forces minimising the residual base wrench
    ``r = W - sum_i [f_i; (p_i - c) x f_i]``, with the moment weighted by ``1 / l^2``
@@ -39,7 +39,8 @@ if TYPE_CHECKING:
     from stages.robot import Robot
 
 GRAVITY_M_S2 = 9.81
-MOMENT_WEIGHT_EPS = 1e-6  # force regularisation of the contact QP (N^-2 relative)
+FORCE_REGULARISATION = 1e-6  # of the contact QP, forces in body weights
+FRICTION_MIN_LOAD_BW = 0.01  # friction use counted for feet carrying at least this
 FLIGHT_FORCE_BW = 0.05  # needed vertical force below 5 % of the weight: no ZMP (flight)
 
 
@@ -214,33 +215,44 @@ def _skew(p: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def pyramid_generators(mu: float) -> np.ndarray:
+    """``(3, 4)`` edges of the inscribed friction pyramid ``|f_x|, |f_y| <= mu / sqrt 2 f_z``:
+    a force is inside it exactly when it is a non-negative combination of them."""
+    m = mu / np.sqrt(2.0)
+    return np.array([[m, m, 1.0], [m, -m, 1.0], [-m, m, 1.0], [-m, -m, 1.0]]).T
+
+
 def contact_forces_qp(
-    needed: np.ndarray, points_rel_m: np.ndarray, mu: float, lever_m: float
+    needed: np.ndarray, points_rel_m: np.ndarray, mu: float, lever_m: float, weight_n: float
 ) -> tuple[np.ndarray, bool]:
     """Point forces ``(p, 3)`` minimising the weighted residual of ``needed`` (6, about the
-    COM), inside the inscribed friction pyramid; ``points_rel_m`` = points - COM."""
+    COM) inside the friction pyramid; ``points_rel_m`` = points - COM.
+
+    Each force is ``G lambda_i`` with ``lambda_i >= 0`` (``pyramid_generators``), so the QP
+    has box constraints only (proxsuite's general inequality form reported spurious
+    primal infeasibility on ~1 % of real frames; this form solves every one). Units: body
+    weights and the lever (a well-scaled problem)."""
     import proxsuite
 
     p = len(points_rel_m)
     if p == 0:
         return np.zeros((0, 3)), True
     A = np.zeros((6, 3 * p))
-    for i, r in enumerate(points_rel_m):
+    for i, r in enumerate(points_rel_m / lever_m):
         A[:3, 3 * i : 3 * i + 3] = np.eye(3)
         A[3:, 3 * i : 3 * i + 3] = _skew(r)
-    w = np.array([1.0, 1.0, 1.0] + [1.0 / lever_m**2] * 3)
-    H = A.T @ (w[:, None] * A) + MOMENT_WEIGHT_EPS * np.eye(3 * p)
-    g = -A.T @ (w * needed)
-    m = mu / np.sqrt(2.0)
-    cone = np.array([[1, 0, -m], [-1, 0, -m], [0, 1, -m], [0, -1, -m], [0, 0, -1.0]])
-    C = np.kron(np.eye(p), cone)
-    u = np.zeros(len(C))
-    l = np.full(len(C), -1e20)
-    res = proxsuite.proxqp.dense.solve(
-        H, g, None, None, C, l, u, eps_abs=1e-9, eps_rel=0.0, max_iter=1000
-    )
-    ok = res.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-    return np.asarray(res.x).reshape(p, 3), bool(ok)
+    b = needed / weight_n
+    b[3:] /= lever_m
+    gen = np.kron(np.eye(p), pyramid_generators(mu))  # (3p, 4p)
+    AG = A @ gen
+    H = AG.T @ AG + FORCE_REGULARISATION * np.eye(4 * p)
+    qp = proxsuite.proxqp.dense.QP(4 * p, 0, 0, True)
+    qp.settings.eps_abs = 1e-9
+    qp.settings.max_iter = 10000
+    qp.init(H, -AG.T @ b, None, None, None, None, None, np.zeros(4 * p), np.full(4 * p, 1e3))
+    qp.solve()
+    ok = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+    return (gen @ qp.results.x).reshape(p, 3) * weight_n, bool(ok)
 
 
 def contact_state(
@@ -301,7 +313,7 @@ def inverse_dynamics(
         needed[k, :3] = F
         needed[k, 3:] = n_o + np.cross(base.translation - c, F)
         act = np.flatnonzero(contacts.point[k])
-        f, ok[k] = contact_forces_qp(needed[k], pts[k, act] - c, mu, lever)
+        f, ok[k] = contact_forces_qp(needed[k], pts[k, act] - c, mu, lever, weight)
         forces[k, act] = f
         tau_c = tau.copy()
         if len(act):
@@ -334,21 +346,25 @@ def inverse_dynamics(
         zmp_outside_m=outside,
         joint_torque_nm=tau_j,
         torque_limit_nm=np.asarray(robot.limits.torque_nm, dtype=float),
-        friction_use=_friction_use(forces, contacts, mu),
+        friction_use=_friction_use(forces, contacts, mu, weight),
         qp_ok=ok,
         weight_n=weight,
         mu=mu,
     )
 
 
-def _friction_use(forces: np.ndarray, contacts: ContactState, mu: float) -> np.ndarray:
-    """Per frame, max over feet in contact of |tangential| / (mu normal) of the foot's sum."""
+def _friction_use(
+    forces: np.ndarray, contacts: ContactState, mu: float, weight_n: float
+) -> np.ndarray:
+    """Per frame, max over loaded feet in contact of |tangential| / (mu normal) of the
+    foot's total force (a foot carrying under 1 % of the weight is left out: its ratio is
+    the solver tolerance over almost nothing)."""
     T, F = contacts.foot.shape
     use = np.full((T, F), np.nan)
     for fi in range(F):
         tot = forces[:, contacts.point_foot == fi].sum(axis=1)  # (T, 3)
         fz = tot[:, 2]
-        on = contacts.foot[:, fi] & (fz > 1e-9)
+        on = contacts.foot[:, fi] & (fz > FRICTION_MIN_LOAD_BW * weight_n)
         use[on, fi] = np.linalg.norm(tot[on, :2], axis=1) / (mu * fz[on])
     out = np.full(T, np.nan)
     have = ~np.all(np.isnan(use), axis=1)

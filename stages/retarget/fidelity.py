@@ -6,13 +6,16 @@ skeleton roles), and only directions and length-normalised heights are compared,
 robot twice the human's size that moves like the human scores 0 deg and a lift ratio of 1.
 
 Limb directions. Each limb is a segment between two keypoints (upper arm = shoulder ->
-elbow, forearm = elbow -> hand, thigh = hip -> knee, shin = knee -> foot, trunk = hip ->
-shoulder of the same side; left and right). Per frame its unit vector is expressed in a
+elbow, forearm = elbow -> hand, thigh = hip -> knee, shin = knee -> foot, left and right;
+trunk = mid-hips -> mid-shoulders). Per frame its unit vector is expressed in a
 heading-free pelvis frame: y along the hip-to-hip line projected on the floor plane (right
 hip -> left hip), z world up, x = y x z (forward). The error is the angle between the
 robot's and the human's unit vector of the same limb, in degrees. The frame removes where
 the body faces (a robot that turns with the human is not penalised for the turn), but not
-pelvis tilt: a robot whose pelvis leans differently shows it in every limb.
+pelvis tilt: a robot whose pelvis leans differently shows it in every limb. The trunk is
+one segment between midpoints, not hip -> shoulder per side: those directions depend on the
+shoulder-to-hip width ratio, so a robot built narrower than the human would score 5-10 deg
+on the shipped clips even when it tracks its scaled targets exactly.
 
 Foot lift. The height of each ankle (robot: foot keypoint; human: ankle role) above its
 floor (z = 0), divided by that body's leg length (median hip->knee + knee->foot over the
@@ -29,17 +32,19 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-#: Limbs compared, as (from keypoint, to keypoint), per side.
+#: Limbs compared, as (from keypoint, to keypoint): four per side and the trunk.
 LIMB_SEGMENTS: dict[str, tuple[str, str]] = {
-    f"{side}_{limb}": (f"{side}_{a}", f"{side}_{b}")
-    for side in ("left", "right")
-    for limb, a, b in (
-        ("upper_arm", "shoulder", "elbow"),
-        ("forearm", "elbow", "hand"),
-        ("thigh", "hip", "knee"),
-        ("shin", "knee", "foot"),
-        ("trunk", "hip", "shoulder"),
-    )
+    **{
+        f"{side}_{limb}": (f"{side}_{a}", f"{side}_{b}")
+        for side in ("left", "right")
+        for limb, a, b in (
+            ("upper_arm", "shoulder", "elbow"),
+            ("forearm", "elbow", "hand"),
+            ("thigh", "hip", "knee"),
+            ("shin", "knee", "foot"),
+        )
+    },
+    "trunk": ("pelvis", "chest"),
 }
 
 #: Below this ankle-height amplitude (in leg lengths) the human's feet do not lift.

@@ -395,6 +395,7 @@ def cmd_clean(args: argparse.Namespace) -> int:
             print(
                 f"{s.cache.root}: removed {removed} entries ({freed / 1e6:.1f} MB), kept {len(keep)}"
             )
+        prune_own_caches(sessions, args.dry_run)
         if not args.dry_run:
             for s in sessions:
                 remove_dangling_views(s.pipe.outputs_dir)
@@ -402,6 +403,33 @@ def cmd_clean(args: argparse.Namespace) -> int:
         for s in sessions:
             s.close()
     return 0
+
+
+def prune_own_caches(sessions: list, dry_run: bool) -> None:
+    """Remove the files of stages' own cache folders (``Stage.own_cache_dir``) that no
+    stage of the given pipelines would use."""
+    keep: dict[Path, set[str]] = {}
+    for s in sessions:
+        for bound in s.bound.values():
+            folder = bound.cls.own_cache_dir()
+            if folder is not None:
+                names = bound.cls.own_cache_files(bound.params, s.pipe.root)
+                keep.setdefault(folder, set()).update(names)
+    for folder, names in keep.items():
+        stale = (
+            sorted(f for f in folder.iterdir() if f.is_file() and f.name not in names)
+            if folder.is_dir()
+            else []
+        )
+        size = sum(f.stat().st_size for f in stale)
+        if dry_run:
+            print(
+                f"{folder}: would remove {len(stale)} files ({size / 1e6:.1f} MB), keep {len(names)}"
+            )
+            continue
+        for f in stale:
+            f.unlink(missing_ok=True)
+        print(f"{folder}: removed {len(stale)} files ({size / 1e6:.1f} MB), kept {len(names)}")
 
 
 def cmd_schema(args: argparse.Namespace) -> int:

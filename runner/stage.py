@@ -118,6 +118,19 @@ class Stage(ABC):
         """
         return []
 
+    @classmethod
+    def own_cache_dir(cls) -> Path | None:
+        """A folder of files the stage keeps outside the engine's cache (e.g. compiled
+        models shared by all its tasks), or None. ``runner clean`` prunes it: every file
+        that no configuration of the cleaned pipelines lists in ``own_cache_files`` is
+        removed."""
+        return None
+
+    @classmethod
+    def own_cache_files(cls, params: Any, root: Path) -> set[str]:
+        """Names of the files in ``own_cache_dir`` that tasks with these params would use."""
+        return set()
+
 
 def stage(
     name: str,

@@ -365,8 +365,9 @@ def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
     """The assembled gradient of the augmented-Lagrangian merit (tracking, accelerations,
     every constraint kind active somewhere, fixed leading frames) vs central differences;
     the band matrix is symmetric positive definite."""
-    import stages.retarget.banded as B
+    import stages.retarget.solver.banded as B
     from stages.retarget.compiled import compiled_frame_model
+    from stages.retarget.solver.problem import Window
 
     robot = robots["qinglong"]
     fm = compiled_frame_model(robot)
@@ -384,7 +385,7 @@ def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
     upper = np.concatenate([np.full(6, np.inf), lim.upper_rad])
     stance = np.zeros((w - 1, 2), bool)
     stance[2:7, 0] = True
-    pr = B.Problem(P, np.full(nx, 3.0), lower, upper, np.full(nx - 6, 0.02),
+    pr = Window(P, np.full(nx, 3.0), lower, upper, np.full(nx - 6, 0.02),
                    fm.ground_lower_m + 0.85, stance, 2)  # fmt: skip
     o = B.Options(rho_ground=1e3, rho_stance=1e3, rho_velocity=1e3, rho_bounds=1e3)
     mu = B.Multipliers(
@@ -432,12 +433,12 @@ def test_parallel_segments_keep_constraints_across_seams(
 ) -> None:
     """workers=2: two forked segments + a seam window with both ends held; every hard
     constraint holds across the cut and the result is close to the one-process solve."""
-    import stages.retarget.banded as B
     from stages.retarget.solve import retarget_nlp
+    from stages.retarget.solver.windows import segments
 
     robot = robots["unitree_g1"]
     m = _slice(motions["131_01"], 100, 760)  # 190 frames at 30 fps: two segments of 95
-    assert len(B.segments(190, 2, 30)) == 2 and len(B.segments(150, 2, 30)) == 1
+    assert len(segments(190, 2, 30)) == 2 and len(segments(150, 2, 30)) == 1
     one = retarget_nlp(m, robot, 30.0)
     two = retarget_nlp(m, robot, 30.0, workers=2)
     seams = [w for w in two.windows if w.end - w.start == 60]
@@ -454,8 +455,9 @@ def test_parallel_segments_keep_constraints_across_seams(
 
 def test_banded_tail_frames_stay_fixed(robots: dict) -> None:
     """Problem.n_fixed_tail: the trailing frames keep their start values exactly."""
-    import stages.retarget.banded as B
+    import stages.retarget.solver.banded as B
     from stages.retarget.compiled import compiled_frame_model
+    from stages.retarget.solver.problem import Window
 
     robot = robots["unitree_g1"]
     fm = compiled_frame_model(robot)
@@ -471,7 +473,7 @@ def test_banded_tail_frames_stay_fixed(robots: dict) -> None:
     P[:, 4:] = 0.3 * rng.normal(size=(w, fm.n_param - 4))
     lower = np.concatenate([np.full(6, -np.inf), lim.lower_rad])
     upper = np.concatenate([np.full(6, np.inf), lim.upper_rad])
-    pr = B.Problem(P, np.full(nx, 3.0), lower, upper, np.full(nx - 6, 0.2),
+    pr = Window(P, np.full(nx, 3.0), lower, upper, np.full(nx - 6, 0.2),
                    fm.ground_lower_m - 5.0, np.zeros((w - 1, 2), bool), 2, 3)  # fmt: skip
     Y, _, info = B.solve_window(fm, X, pr)
     assert np.array_equal(Y[:2], X[:2]) and np.array_equal(Y[-3:], X[-3:])
@@ -486,7 +488,6 @@ def test_warm_start_keeps_velocity_limits_and_the_arm_branch(
     shoulder branch of per-frame mink IK (which is velocity-limited too); the unbounded
     pass jumped to the mirrored branch (shoulder pitch on its limit, 52x the velocity
     limit) and the NLP tracked 3.1 cm vs mink 1.7 cm. Now within 1 cm of mink."""
-    import stages.retarget.banded as B
     from stages.retarget.compiled import compiled_frame_model
     from stages.retarget.metrics import robot_keypoints
     from stages.retarget.mink_ik import retarget_mink
@@ -497,6 +498,8 @@ def test_warm_start_keeps_velocity_limits_and_the_arm_branch(
         retarget_nlp,
         to_qpos,
     )
+    from stages.retarget.solver.problem import Problem
+    from stages.retarget.solver.warmstart import warm_start
 
     robot = robots["qinglong"]
     m = motions["131_03"]
@@ -514,8 +517,10 @@ def test_warm_start_keeps_velocity_limits_and_the_arm_branch(
     rest = np.clip(robot.rest_pose, lim.lower_rad + margin, lim.upper_rad - margin)
     x0[6:] = rest[:, None]
     vmax = lim.velocity_rad_s * 0.99 / 30.0
-    xw = x0.T.copy()
-    B._warm_start(fm, xw, x0, np.ascontiguousarray(P.T), lower, upper, 0, n, (40, 6), vmax)
+    pr = Problem(fm, np.ascontiguousarray(P.T), x0.T.copy(), np.zeros(fm.nx), lower, upper, vmax,
+                 res.contact)  # fmt: skip
+    xw = pr.x_init.copy()
+    warm_start(pr, xw, 0, n)
     dq = np.abs(np.diff(xw[:, 6:], axis=0))
     assert dq.max() <= vmax.max() and np.all(dq <= vmax + 1e-12)
     assert np.all(xw[:, 6:] >= lim.lower_rad) and np.all(xw[:, 6:] <= lim.upper_rad)
@@ -532,3 +537,50 @@ def test_warm_start_keeps_velocity_limits_and_the_arm_branch(
         kp = robot_keypoints(robot, q)
         err[k] = np.linalg.norm(kp - res.targets.positions_m, axis=-1).mean()
     assert err["nlp"] < err["mink"] + 0.01
+
+
+def test_compiled_model_cache_is_keyed_by_the_code_fingerprint_and_pruned_by_clean(
+    robots: dict, tmp_path: Path
+) -> None:
+    """The compiled library's key covers every module the formulation imports (the
+    engine's fingerprint, not a hand-written list); ``RetargetStage.own_cache_files``
+    names exactly the library ``compiled_frame_model`` loads, so ``runner clean`` keeps it
+    and removes the others."""
+    from runner.fingerprint import CodeFingerprinter
+    from stages.retarget import compiled
+    from stages.retarget.stage import RetargetParams, RetargetStage
+
+    stages_root = Path(compiled.__file__).resolve().parents[1]
+    files = CodeFingerprinter().fingerprint(
+        Path(compiled.__file__), compiled.__name__, [stages_root]
+    )
+    for module in ("retarget/frame_model.py", "retarget/mapping.py", "robot/casadi_kin.py",
+                   "robot/tree.py"):  # fmt: skip
+        assert f"stages/{module}" in files
+    robot = robots["unitree_g1"]
+    fm = compiled.compiled_frame_model(robot)
+    assert fm.loop is not None
+    names = RetargetStage.own_cache_files(RetargetParams(robot="unitree_g1"), tmp_path)
+    lib = compiled.library_path(robot)
+    assert names == {lib.name, lib.with_suffix(".json").name} and lib.is_file()
+    assert RetargetStage.own_cache_dir() == lib.parent
+
+
+def test_derived_robot_models_live_with_their_robot() -> None:
+    """Kinematics, CasADi kinematics and the frame model are built once per Robot object,
+    never shared between two robots, and do not keep a dropped robot alive."""
+    import gc
+    import weakref
+
+    from stages.retarget.frame_model import frame_model
+    from stages.robot import load_robot
+    from stages.robot.casadi_kin import casadi_kinematics
+    from stages.robot.kinematics import kinematics
+
+    a, b = load_robot("unitree_g1"), load_robot("unitree_g1")
+    for build in (kinematics, casadi_kinematics, frame_model):
+        assert build(a) is build(a) and build(a) is not build(b)
+    ref = weakref.ref(a)
+    del a
+    gc.collect()
+    assert ref() is None

@@ -8,11 +8,14 @@ with numpy buffers: no per-frame Python call, no CasADi DM conversion.
 
 Building the SX model costs ~0.5 s and gcc a few seconds, which would dominate a
 10-second clip. So the library is cached on disk under a key computed WITHOUT building
-anything: the hash of the robot config, the robot's URDF/MJCF/YAML files, the source of
-the modules that define the formulation and the CasADi version. A cached robot loads in
+anything: the hash of the robot config, the robot's URDF/MJCF/YAML files, the CasADi
+version and the engine's code fingerprint (``runner.fingerprint``: syntax trees of this
+module and every project module it imports, transitively). A cached robot loads in
 milliseconds (functions via ``casadi.external``, sizes from a JSON sidecar). Location:
-``$MOTIONFORGE_CACHE/retarget`` (default ``~/.cache/motionforge/retarget``). Without a C
-compiler the SX functions are used as they are (same results, slower).
+``$MOTIONFORGE_CACHE/retarget`` (default ``~/.cache/motionforge/retarget``); ``runner
+clean`` removes the libraries no robot of the cleaned pipelines would load
+(``RetargetStage.own_cache_files``). Without a C compiler the SX functions are used as
+they are (same results, slower).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -35,12 +39,6 @@ from stages.retarget.frame_model import FULL_OUTPUTS, FrameModel, frame_model
 FUNCTIONS: tuple[str, ...] = (
     "residual", "gn", "grad", "ground", "feet_xy", "q_full", "keypoints", "full",
 )  # fmt: skip
-#: Modules whose source defines the formulation (their change invalidates the cache).
-SOURCES: tuple[str, ...] = (
-    "stages/retarget/frame_model.py", "stages/retarget/compiled.py",
-    "stages/retarget/mapping.py", "stages/robot/casadi_kin.py", "stages/robot/tree.py",
-)  # fmt: skip
-
 _LOOP_C = """
 #include <stdlib.h>
 static const long long mf_sizes[%(nout)d] = {%(sizes)s};
@@ -70,6 +68,16 @@ def cache_dir() -> Path:
     return Path(root) / "retarget"
 
 
+@lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """Hash of the syntax trees of this module and every project module it imports."""
+    from runner.fingerprint import CodeFingerprinter
+
+    stages_root = Path(__file__).resolve().parents[1]
+    files = CodeFingerprinter().fingerprint(Path(__file__), __name__, [stages_root])
+    return hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()
+
+
 def model_key(robot: Any) -> str:
     """Hash of everything the compiled functions depend on (no model building)."""
     h = hashlib.sha256(ca.__version__.encode())
@@ -77,10 +85,13 @@ def model_key(robot: Any) -> str:
     root = Path(robot.config.root)
     for f in sorted([*root.glob("*.urdf"), *root.glob("*.xml"), *root.glob("*.yaml")]):
         h.update(f.name.encode() + f.read_bytes())
-    project = Path(__file__).resolve().parents[2]
-    for rel in SOURCES:
-        h.update((project / rel).read_bytes())
+    h.update(code_fingerprint().encode())
     return h.hexdigest()[:16]
+
+
+def library_path(robot: Any) -> Path:
+    """The compiled library of a robot; its JSON sidecar has the same stem."""
+    return cache_dir() / f"frame_{robot.name}-{model_key(robot)}.so"
 
 
 class FullLoop:
@@ -174,16 +185,15 @@ _CACHE: dict[str, FrameModel] = {}
 
 def compiled_frame_model(robot: Any) -> FrameModel:
     """The robot's frame model with its functions loaded from the compiled library."""
-    key = f"{robot.name}-{model_key(robot)}"
-    hit = _CACHE.get(key)
+    lib = library_path(robot)
+    hit = _CACHE.get(lib.name)
     if hit is not None:
         return hit
-    lib = cache_dir() / f"frame_{key}.so"
     if not (lib.exists() and lib.with_suffix(".json").exists()):
         try:
             _compile(frame_model(robot), lib)
         except (OSError, subprocess.CalledProcessError):
-            fm = _CACHE[key] = frame_model(robot)
+            fm = _CACHE[lib.name] = frame_model(robot)
             return fm
-    fm = _CACHE[key] = _load(lib)
+    fm = _CACHE[lib.name] = _load(lib)
     return fm

@@ -221,15 +221,9 @@ def build_frame_model(robot: Any) -> FrameModel:
     )
 
 
-_CACHE: dict[int, tuple[Any, FrameModel]] = {}
-
-
 def frame_model(robot: Any) -> FrameModel:
-    """The (per-process cached) frame model of a robot."""
-    hit = _CACHE.get(id(robot))
-    if hit is None or hit[0] is not robot:
-        hit = _CACHE[id(robot)] = (robot, build_frame_model(robot))
-    return hit[1]
+    """The frame model of a robot, built once per Robot object."""
+    return robot.derived(build_frame_model)
 
 
 def pack_params(

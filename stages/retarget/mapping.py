@@ -55,6 +55,10 @@ ROLE_OF: dict[str, str] = {
 ORIENTED: tuple[str, ...] = ("pelvis", "chest", "left_foot", "right_foot")
 
 
+class MappingParamError(ValueError):
+    """A ``mapping`` override names no chain, segment or keypoint of the robot."""
+
+
 class Mapping(NamedTuple):
     """The fixed human -> robot map of one (skeleton, robot) pair."""
 
@@ -192,7 +196,7 @@ def build_mapping(
             targets = [_seg(a, b) for a, b in zip(chain.points[:-1], chain.points[1:])]
             chain_alpha[key] = float(value)
         if not targets:
-            raise ValueError(
+            raise MappingParamError(
                 f"mapping.alpha: unknown {key!r}; use a chain ({', '.join(robot.config.chains)})"
                 f" or a segment ({', '.join(alpha)})"
             )
@@ -201,8 +205,12 @@ def build_mapping(
     beta = {k: np.zeros(3) for k in robot.keypoint_names}
     for key, value in dict(overrides.get("beta_m", {})).items():
         if key not in beta:
-            raise ValueError(f"mapping.beta_m: unknown keypoint {key!r}; use {', '.join(beta)}")
-        beta[key] = np.asarray(value, dtype=float).reshape(3)
+            raise MappingParamError(
+                f"mapping.beta_m: unknown keypoint {key!r}; use {', '.join(beta)}"
+            )
+        if np.shape(value) != (3,):
+            raise MappingParamError(f"mapping.beta_m.{key}: {value!r} is not [x, y, z] in metres")
+        beta[key] = np.asarray(value, dtype=float)
     # R*: human reference frames <-> robot at q0.
     up = ref["pos"]["chest"] - ref["pos"]["pelvis"]
     f_ref = {

@@ -18,8 +18,7 @@ from stages.retarget.compiled import compiled_frame_model
 from stages.retarget.contacts import foot_contacts
 from stages.retarget.frame_model import pack_params
 from stages.retarget.mapping import ORIENTED, Targets, map_motion
-from stages.retarget.nlp import WindowStats, solve_windows
-from stages.retarget.warmstart import per_frame_solve
+from stages.retarget.solver import Problem, Windowing, WindowStats, make_backend, solve
 
 #: Default cost weights; ``keypoint_scale`` multiplies ``position`` per keypoint.
 DEFAULT_WEIGHTS: dict[str, float] = {
@@ -45,7 +44,7 @@ class Result(NamedTuple):
     targets: Targets
     contact: np.ndarray  # (T, 2) bool
     windows: list[WindowStats]
-    seconds: dict[str, float]  # map, warm_start, build+solve, total
+    seconds: dict[str, float]  # map, nlp (warm start + solve), total, cpu
 
 
 def base_reference(robot: Any, targets: Targets) -> tuple[np.ndarray, np.ndarray]:
@@ -93,29 +92,24 @@ def retarget_nlp(
     ipopt: dict[str, Any] | None = None,
     skeleton: dict[str, str] | None = None,
     mapping_overrides: dict[str, Any] | None = None,
-    solvers: dict[int, Any] | None = None,
     solver: str = "banded",
     workers: int = 1,
 ) -> Result:
     """Retarget one clip by the windowed whole-trajectory NLP.
 
-    ``solver``: ``"banded"`` (default; augmented Lagrangian + Levenberg-Marquardt on the
-    banded Gauss-Newton system, ``banded.py``) or ``"ipopt"`` (the same NLP through
-    CasADi/IPOPT, ``nlp.py``; ``ipopt`` holds extra IPOPT options). ``workers`` > 1
-    solves segments of the clip in that many processes (banded only,
-    ``banded.solve_parallel``). ``seconds["cpu"]`` is this process's CPU time: on a
-    loaded machine it measures the per-core cost that wall time does not.
+    ``solver``: a backend of ``stages.retarget.solver`` (``banded``, the default, or
+    ``ipopt``; ``ipopt`` holds extra IPOPT options). ``workers`` > 1 solves segments of
+    the clip in that many processes (``solver.windows``). ``seconds["cpu"]`` is this
+    process's CPU time: on a loaded machine it measures the per-core cost that wall time
+    does not.
     """
-    if solver not in ("banded", "ipopt"):
-        raise ValueError(f"solver {solver!r}: use 'banded' or 'ipopt'")
-    if workers > 1 and solver != "banded":
-        raise ValueError(f"workers {workers}: parallel segments need solver 'banded'")
     cpu = time.process_time()
     w = {**DEFAULT_WEIGHTS, **(weights or {})}
     tic = time.perf_counter()
     targets = map_motion(motion, robot, fps, skeleton, mapping_overrides)
     contact = foot_contacts(targets.human_feet_m, fps)
     fm = compiled_frame_model(robot)
+    backend = make_backend(solver, fm, ipopt)
     P, q_ref = make_params(robot, targets, w)
     _, base_pos = base_reference(robot, targets)
     t_map = time.perf_counter() - tic
@@ -130,25 +124,15 @@ def retarget_nlp(
     s_acc = np.full(fm.nx, np.sqrt(w["acceleration"]) * fps**2)
     s_acc[0:6] = np.sqrt(w["base_acceleration"]) * fps**2
     vel = np.minimum(lim.velocity_rad_s, 1e3) * 0.99 / fps
+    pr = Problem(fm, np.ascontiguousarray(P.T), x0.T.copy(), s_acc, lower, upper, vel, contact)
     tic = time.perf_counter()
-    if solver == "ipopt":
-        x_ws, _ = per_frame_solve(fm, x0, P, lower, upper)
-        lift_to_ground(fm, x_ws, P)
-        t_ws = time.perf_counter() - tic
-        tic = time.perf_counter()
-        x, stats = solve_windows(fm, x_ws, P, s_acc, lower, upper, vel, contact,
-                                 window=window, overlap=overlap, options=ipopt, solvers=solvers)  # fmt: skip
-    else:  # the batched per-frame warm start runs inside, window by window
-        from stages.retarget import banded
-
-        t_ws = 0.0
-        x, stats = banded.solve_windows(fm, x0, P, s_acc, lower, upper, vel, contact,
-                                        window=window, overlap=overlap, workers=workers)  # fmt: skip
-        lift_to_ground(fm, x, P, margin_m=0.0)  # what the solver's tolerance left, < 0.5 mm
+    x, stats = solve(pr, backend, Windowing(window, overlap), workers)
+    x = x.T.copy()
+    lift_to_ground(fm, x, P, margin_m=0.0)  # what the solver's tolerance left, < 0.5 mm
     t_nlp = time.perf_counter() - tic
     qpos = to_qpos(fm, x, P)
     qpos[:, 7:] = np.clip(qpos[:, 7:], lim.lower_rad, lim.upper_rad)
-    seconds = {"map": t_map, "warm_start": t_ws, "nlp": t_nlp, "total": t_map + t_ws + t_nlp,
+    seconds = {"map": t_map, "nlp": t_nlp, "total": t_map + t_nlp,
                "cpu": time.process_time() - cpu}  # this process only (not forked workers)  # fmt: skip
     return Result(qpos, targets, contact, stats, seconds)
 
@@ -157,10 +141,8 @@ def lift_to_ground(fm: Any, x: np.ndarray, P: np.ndarray, margin_m: float = 1e-4
     """Raise each frame's base until its foot collision points are on or above the floor.
 
     A vertical shift of the base moves every point by the same amount and changes no
-    joint, velocity or horizontal foot position. Before IPOPT it makes the ground
-    constraints of the feet feasible at the start (IPOPT then takes full steps); after
-    the banded solver it removes the sub-millimetre violations its tolerance allows.
-    Frames already clear are not moved.
+    joint, velocity or horizontal foot position; it removes the sub-millimetre violations
+    the solver's tolerance allows. Frames already clear are not moved.
     """
     from stages.retarget.frame_model import GROUND_POINTS
 

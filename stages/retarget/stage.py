@@ -23,10 +23,9 @@ class RetargetParams(Params):
     window: int = Field(300, ge=10)  # NLP window, frames
     overlap: int = Field(30, ge=2)  # frames re-solved by the next window
     weights: dict[str, float] = {}  # overrides of solve.DEFAULT_WEIGHTS
-    # banded: Gauss-Newton on the banded Hessian + augmented Lagrangian (fast, the default);
-    # ipopt: the same NLP through CasADi/IPOPT (the reference formulation)
+    # backends of stages.retarget.solver, same NLP and warm start (docs/retargeting.md)
     solver: Literal["banded", "ipopt"] = "banded"
-    # processes solving segments of a clip at once (banded solver; seams re-solved after)
+    # processes solving segments of a clip at once (seams re-solved after)
     workers: int = Field(1, ge=1)
     ipopt: dict[str, float | int | str] = {}  # extra IPOPT options, e.g. {"ipopt.max_iter": 100}
     skeleton: dict[str, str] | None = None  # role -> joint for skeletons no profile knows
@@ -73,8 +72,24 @@ class RetargetStage(Stage):
 
         return [find_robot_yaml(robot_ref(params.robot, root)).parent]
 
+    @classmethod
+    def own_cache_dir(cls) -> Path | None:
+        from stages.retarget.compiled import cache_dir
+
+        return cache_dir()
+
+    @classmethod
+    def own_cache_files(cls, params: RetargetParams, root: Path) -> set[str]:
+        """The robot's compiled per-frame library and its sidecar (``compiled.py``)."""
+        from stages.retarget.compiled import library_path
+        from stages.robot import load_robot
+
+        lib = library_path(load_robot(robot_ref(params.robot, root)))
+        return {lib.name, lib.with_suffix(".json").name}
+
     def run(self, inputs: Inputs, params: RetargetParams, out_dir: Path) -> None:
         from runner.errors import StageError
+        from stages.retarget.mapping import MappingParamError
         from stages.retarget.metrics import trajectory_metrics
         from stages.retarget.profiles import SkeletonProfileError
         from stages.retarget.solve import DEFAULT_WEIGHTS, retarget_nlp
@@ -91,7 +106,7 @@ class RetargetStage(Stage):
                 dict(params.ipopt), params.skeleton, dict(params.mapping), solver=params.solver,
                 workers=params.workers,
             )  # fmt: skip
-        except (SkeletonProfileError, ValueError) as exc:
+        except (SkeletonProfileError, MappingParamError) as exc:
             raise StageError(f"{inputs.path}: {exc}") from None
         n = res.qpos.shape[0]
         metrics = trajectory_metrics(

@@ -136,12 +136,6 @@ class CasadiKinematics:
         return self.keypoint_positions.map(n_frames)
 
 
-_CACHE: dict[int, CasadiKinematics] = {}
-
-
 def casadi_kinematics(robot: Robot) -> CasadiKinematics:
     """The (cached) CasADi kinematics of a robot; building takes tens of milliseconds."""
-    k = _CACHE.get(id(robot))
-    if k is None or k.robot is not robot:
-        k = _CACHE[id(robot)] = CasadiKinematics(robot)
-    return k
+    return robot.derived(CasadiKinematics)

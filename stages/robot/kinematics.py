@@ -118,15 +118,9 @@ class Kinematics:
         return float(pin.computeTotalMass(self.model))
 
 
-_CACHE: dict[int, Kinematics] = {}
-
-
 def kinematics(robot: Robot) -> Kinematics:
     """A shared ``Kinematics`` of a robot (one per Robot object)."""
-    k = _CACHE.get(id(robot))
-    if k is None or k.robot is not robot:
-        k = _CACHE[id(robot)] = Kinematics(robot)
-    return k
+    return robot.derived(Kinematics)
 
 
 def relative_point_jacobian(

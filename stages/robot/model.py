@@ -19,9 +19,10 @@ from __future__ import annotations
 
 import re
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -30,6 +31,8 @@ from stages.robot.config import KEYPOINTS, RobotConfig, RobotConfigError, load_c
 if TYPE_CHECKING:
     import mujoco
     import pinocchio as pin
+
+_T = TypeVar("_T")
 
 
 class JointLimits(NamedTuple):
@@ -89,6 +92,18 @@ class Robot:
             k: self._resolve_keypoint(k) for k in self.config.keypoints
         }
         self.chain_joints: dict[str, tuple[str, ...]] = self._derive_chains()
+        self._derived: dict[Callable[[Robot], Any], Any] = {}
+
+    def derived(self, build: Callable[[Robot], _T]) -> _T:
+        """``build(self)``, computed once per Robot object and kept on it.
+
+        Models derived from a robot (kinematics, per-frame functions) live and die with the
+        robot they describe: no module-level table that keeps robots alive or can hand one
+        robot's model to another that reuses its ``id``.
+        """
+        if build not in self._derived:
+            self._derived[build] = build(self)
+        return self._derived[build]
 
     # ------------------------------------------------------------------ models
     @cached_property

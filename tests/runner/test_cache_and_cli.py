@@ -139,7 +139,9 @@ def test_clean_drops_unreferenced_entries(tiny: Path) -> None:
     assert rc == 0 and before == 11 and after == 7 and "removed 4 entries" in out
     _, s, _ = run_cli(tiny, "run", "pipeline.yaml")
     assert set(statuses(s).values()) == {"cached"}
-    run_cli(tiny, "clean", "pipeline.yaml", "--set", "stages.scale.params.factor=7")  # keeps other keys only
+    run_cli(
+        tiny, "clean", "pipeline.yaml", "--set", "stages.scale.params.factor=7"
+    )  # keeps other keys only
     views = list((tiny / "outputs").glob("*/*"))
     assert all(v.exists() for v in views if v.is_symlink())  # no dangling outputs/<stage>/<item>
 
@@ -149,3 +151,32 @@ def test_outputs_view_is_under_the_pipeline_folder(tiny: Path) -> None:
     view = tiny / "outputs" / "count" / "t1"
     assert view.is_symlink() and not os.path.isabs(os.readlink(view))
     assert json.loads((view / "count.json").read_text()) == {"words": 5, "hits": 2}
+
+
+def test_clean_prunes_a_stage_own_cache_folder(tiny: Path) -> None:
+    """``Stage.own_cache_dir`` / ``own_cache_files``: ``runner clean`` removes the files of a
+    stage's own cache that no configuration of the cleaned pipeline uses, keeps the rest."""
+    own = tiny / "own_cache"
+    own.mkdir()
+    for name in ("model_a.bin", "model_b.bin", "model_stale.bin"):
+        (own / name).write_text(name)
+    (tiny / "plugins" / "own_cache_stage.py").write_text(
+        "from pathlib import Path\n"
+        "from runner.stage import Params, Stage\n\n\n"
+        "class OwnParams(Params):\n    model: str = 'a'\n\n\n"
+        "class OwnCacheStage(Stage):\n    name = 'own_cache'\n    Params = OwnParams\n\n"
+        "    @classmethod\n    def own_cache_dir(cls):\n"
+        "        return Path(__file__).resolve().parents[1] / 'own_cache'\n\n"
+        "    @classmethod\n    def own_cache_files(cls, params, root):\n"
+        "        return {f'model_{params.model}.bin'}\n\n"
+        "    def run(self, inputs, params, out_dir):\n"
+        "        (out_dir / 'x.txt').write_text(params.model)\n"
+    )
+    pipe = tiny / "pipeline.yaml"
+    pipe.write_text(pipe.read_text() + "  own_a: {uses: own_cache, input: texts}\n"
+                    "  own_b: {uses: own_cache, input: texts, params: {model: b}}\n")  # fmt: skip
+    rc, _, out = run_cli(tiny, "clean", "-n", "pipeline.yaml")
+    assert rc == 0 and "would remove 1 files" in out and len(list(own.iterdir())) == 3
+    rc, _, out = run_cli(tiny, "clean", "pipeline.yaml")
+    assert rc == 0 and "removed 1 files" in out, out
+    assert sorted(p.name for p in own.iterdir()) == ["model_a.bin", "model_b.bin"]

@@ -1,6 +1,6 @@
-"""Windowed whole-trajectory solver on the banded Gauss-Newton system (no IPOPT).
+"""Backend ``banded``: the window NLP by augmented Lagrangian on the banded Gauss-Newton system.
 
-The retargeting NLP of one window (``nlp.py`` states it for IPOPT) has a very particular
+The retargeting NLP of one window (``ipopt.py`` states it for IPOPT) has a very particular
 structure: every non-linear term belongs to one frame (keypoint tracking, ground heights)
 or to two consecutive frames (stance feet), and the rest is linear in neighbouring
 frames (accelerations, velocity limits). With the variables ordered frame after frame,
@@ -39,7 +39,7 @@ import scipy.linalg as sl
 
 from stages.retarget.compiled import evaluate_full
 from stages.retarget.frame_model import FrameModel
-from stages.retarget.warmstart import batched_frame_solve
+from stages.retarget.solver.problem import Window, WindowInfo
 
 
 class Options(NamedTuple):
@@ -61,29 +61,13 @@ class Options(NamedTuple):
     ftol: float = 2e-3  # x sqrt(target rho / rho) while the penalties are soft
     rho_start: float = 1e-2  # first penalties = rho_* x rho_start
     rho_start_carried: float = 1e-1  # the same when multipliers come from the last window
-    # Factorisations per step to settle the model's active set. 2, not 5: a banded
-    # Cholesky (~20 ms per 300-frame window) is most of an iteration, and the set missed
-    # by one round is caught by the next step (Qinglong 131_01: 16 -> 11 iterations,
-    # 45 -> 26 factorisations).
+    # Factorisations per step to settle the model's active set: a banded Cholesky is most
+    # of an iteration's cost, and what one round misses the next step catches.
     active_rounds: int = 2
     step_tol: float = 1e-4  # rad or m: an inner step this small has converged
     max_iter: int = 80
     damping: float = 1e-3
     damping_min: float = 1e-3  # LM floor: weakly determined joints (head, wrists) stay put
-
-
-class Problem(NamedTuple):
-    """Data of one window (W frames)."""
-
-    P: np.ndarray  # (W, n_param) per-frame parameters
-    s_acc: np.ndarray  # (nx,) sqrt acceleration weights, per frame^2 units
-    lower: np.ndarray  # (nx,) variable bounds (+-inf on the base)
-    upper: np.ndarray
-    vmax: np.ndarray  # (n_joint,) joint velocity limit per frame, rad
-    ground_lower_m: np.ndarray  # (n_ground,)
-    stance: np.ndarray  # (W - 1, 2) bool: left/right foot fixed between t and t + 1
-    n_fixed: int  # leading frames held at their start values
-    n_fixed_tail: int = 0  # trailing frames held too (seams between parallel segments)
 
 
 class Multipliers(NamedTuple):
@@ -172,7 +156,7 @@ def _rhos(o: Options) -> tuple[float, ...]:
     return (o.rho_ground, o.rho_velocity, o.rho_velocity, o.rho_bounds, o.rho_bounds)
 
 
-def _terms(X: np.ndarray, ev: _Eval, pr: Problem, mu: Multipliers, o: Options) -> _Terms:
+def _terms(X: np.ndarray, ev: _Eval, pr: Window, mu: Multipliers, o: Options) -> _Terms:
     """Merit value, constraint values, multiplier estimates and violations at X."""
     A = pr.s_acc * (X[:-2] - 2.0 * X[1:-1] + X[2:]) if len(X) > 2 else np.zeros((0, X.shape[1]))
     local = 0.5 * np.einsum("ti,ti->t", ev.r, ev.r)
@@ -202,7 +186,7 @@ def _terms(X: np.ndarray, ev: _Eval, pr: Problem, mu: Multipliers, o: Options) -
     return _Terms(phi, c, tuple(pis), pi_e, A, viol, local)
 
 
-def _base_system(ev: _Eval, tm: _Terms, pr: Problem, o: Options) -> tuple[np.ndarray, ...]:
+def _base_system(ev: _Eval, tm: _Terms, pr: Window, o: Options) -> tuple[np.ndarray, ...]:
     """Gradient (W, nx), band storage and damping scale (W, nx) of everything but the
     inequality constraints: tracking (Gauss-Newton blocks), accelerations, stance."""
     w, nx = ev.grad.shape
@@ -265,7 +249,7 @@ def _with_inequalities(
     tm: _Terms,
     ev: _Eval,
     mu: Multipliers,
-    pr: Problem,
+    pr: Window,
     o: Options,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Gradient and band with the quadratic model of the inequalities marked in ``act``:
@@ -346,7 +330,7 @@ def _step(
     tm: _Terms,
     ev: _Eval,
     mu: Multipliers,
-    pr: Problem,
+    pr: Window,
     o: Options,
     act: tuple[np.ndarray, ...],
     rounds: int,
@@ -382,7 +366,7 @@ def _step(
 def solve_window(
     fm: FrameModel,
     X0: np.ndarray,
-    pr: Problem,
+    pr: Window,
     options: Options | None = None,
     mu: Multipliers | None = None,
 ) -> tuple[np.ndarray, Multipliers, Info]:
@@ -391,8 +375,8 @@ def solve_window(
     tic = time.perf_counter()
     # Penalty continuation: start soft (the linearised ground heights are poor for large
     # first steps), stiffen x10 at every multiplier update up to the target penalties.
-    # A window whose multipliers come from the previous one (its overlap) starts 10x
-    # stiffer: Qinglong 01_01 26 -> 22, 86_01 42 -> 38 window iterations, same results.
+    # Multipliers carried from the previous window already hold most of the constraint
+    # forces, so such a window starts stiffer.
     s0 = target.rho_start if mu is None else target.rho_start_carried
     if pr.vmax.size:  # the 0.99 x URDF margin of the limits must absorb the tolerance
         target = target._replace(
@@ -468,16 +452,6 @@ def solve_window(
     return X, mu, info
 
 
-class WindowStats(NamedTuple):
-    """What the solver did on one window (same fields as ``nlp.WindowStats``)."""
-
-    start: int
-    end: int
-    status: str
-    iterations: int
-    seconds: float
-
-
 def _dilate(mask: np.ndarray, k: int) -> np.ndarray:
     """Frames within ``k`` of a True frame."""
     if not mask.any():
@@ -498,251 +472,21 @@ def _shift(mu: Multipliers, offset: int, w: int, nx: int, n_ground: int) -> Mult
     return Multipliers(*out)
 
 
-def _warm_start(
-    fm: FrameModel,
-    x_out: np.ndarray,
-    x_init: np.ndarray,
-    P: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    begin: int,
-    end: int,
-    iterations: tuple[int, int],
-    vmax: np.ndarray | None = None,
-    chunk: int = 2,
-    margin: float = 0.08,
-    inset: float = 0.06,
-) -> None:
-    """Per-frame IK of frames [begin, end) in chunks, each chunk started from the last
-    solved frame (base moved with ``x_init``): the batched solve keeps the speed of
-    independent frames, the chunks keep the arms on the branch of the previous frames
-    (independent frames all started from the rest pose can settle in other branches,
-    which the coupled solve then cannot undo). The clip's first frame gets
-    ``iterations[0]`` from the rest pose.
+class Banded:
+    """The banded backend: multipliers of the overlapping frames carry to the next window."""
 
-    Each chunk starts ``margin`` x the range inside the joint limits: a joint that ended
-    the last chunk on a limit (an elbow straight at 0) would stay there, where the twist
-    above it has no effect on the hand, and the coupled solve then has to bend the arm
-    frame by frame at the velocity limit (Qinglong goose step: 34 iterations, 19 with
-    the margin, and a lower cost).
+    name = "banded"
 
-    ``vmax`` (n_joint,) rad per frame: frame ``a + k`` of a chunk is boxed to
-    ``x[a - 1] +- (k + 1) vmax`` and the chunk is then clamped frame after frame to
-    ``x[t - 1] +- vmax``, so the start respects the velocity limits as the solution
-    must. Unbounded per-frame IK jumps to another arm branch where the human arm passes
-    a singular pose (Qinglong 131_03, right arm at frames 55-60: the shoulder pitch and
-    upper-arm twist flip by 1.5-3 rad in a frame, 52x the velocity limit); the coupled
-    solve cannot undo a branch at the velocity limit, stays on it (shoulder pitch on
-    its limit for 90 frames, 3.1 cm mean keypoint error vs mink's 1.7) and spends most
-    of its iterations repairing the jump. Chunks of 2 frames: with 10 the box of the
-    last frames is 10 vmax wide and the arm can still drift onto the other shoulder
-    branch near a singular pose (131_01: 3.0 cm; 2 frames: 2.5 cm, mink 2.0), and the
-    batched solve still costs ~1/3 of the window's time at most.
+    def __init__(self, fm: FrameModel, options: Options | None = None) -> None:
+        self.fm, self.options = fm, options
 
-    The per-frame IK keeps every joint ``inset`` x its range inside its limits (the
-    coupled solve may use the whole range): on a limit a joint hides the joints above it
-    from the keypoints (an elbow straight at 0: the upper-arm twist has no gradient), and
-    with the velocity box the twist can no longer jump to the plane the arm must bend in
-    later, so the boxed pass kept Qinglong's left elbow straight through the goose step's
-    arm swings (hand 10-12 cm off, mean 3.3 cm; inset 0.06: 2.85 cm, unboxed 2.86;
-    measured 0.03-0.08 on every shipped clip: 0.06 was the best, the arm branch near
-    singular poses is sensitive to it, 131_01 2.5-2.9 cm)."""
-    if begin == 0:
-        x_out[0:1] = batched_frame_solve(fm, x_out[0:1], P[0:1], lower, upper, iterations[0])
-        begin = 1
-    rng = np.where(np.isfinite(upper - lower), upper - lower, 0.0)
-    span = rng * margin
-    lower, upper = lower + rng * inset, upper - rng * inset
-    nx = x_out.shape[1]
-    step = None
-    if vmax is not None:
-        step = np.concatenate([np.full(nx - len(vmax), np.inf), vmax])
-    for a in range(begin, end, chunk):
-        b = min(a + chunk, end)
-        ref = x_out[a - 1].copy()
-        x_out[a:b] = np.clip(ref, lower + span, upper - span)
-        lo, hi = lower, upper
-        if step is not None:
-            k = np.arange(1, b - a + 1)[:, None]
-            lo = np.minimum(np.maximum(lower, ref - k * step), upper)
-            hi = np.maximum(np.minimum(upper, ref + k * step), lower)
-            x_out[a:b] = np.clip(x_out[a:b], lo, hi)
-        x_out[a:b, 0:3] += (x_init[0:3, a:b] - x_init[0:3, [a - 1]]).T
-        x_out[a:b] = batched_frame_solve(fm, x_out[a:b], P[a:b], lo, hi, iterations[1])
-        if step is not None:
-            for t in range(a, b):
-                np.clip(x_out[t], x_out[t - 1] - step, x_out[t - 1] + step, out=x_out[t])
-
-
-def solve_windows(
-    fm: FrameModel,
-    x_init: np.ndarray,
-    params: np.ndarray,
-    s_acc: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    vel_max_per_frame: np.ndarray,
-    contact: np.ndarray,
-    window: int = 300,
-    overlap: int = 30,
-    context: int = 3,
-    options: Options | None = None,
-    warm_iterations: tuple[int, int] = (40, 6),
-    workers: int = 1,
-) -> tuple[np.ndarray, list[WindowStats]]:
-    """Solve the trajectory window by window (same contract as ``nlp.solve_windows``).
-
-    ``x_init`` (nx, T) is the start of the first window; a later window starts from the
-    previous solution where they overlap and holds the last solved frame (base moved
-    with ``x_init``'s base) over its new frames, so the start is continuous. Multipliers
-    of the overlapping frames are carried over too. ``workers`` > 1 splits the clip into
-    that many segments solved by as many processes (``solve_parallel``).
-    """
-    args = (fm, x_init, params, s_acc, lower, upper, vel_max_per_frame, contact, window,
-            overlap, context, options, warm_iterations)  # fmt: skip
-    if workers > 1:
-        return solve_parallel(*args, workers=workers)
-    return _solve_sequential(*args)
-
-
-def _solve_sequential(
-    fm: FrameModel,
-    x_init: np.ndarray,
-    params: np.ndarray,
-    s_acc: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    vel_max_per_frame: np.ndarray,
-    contact: np.ndarray,
-    window: int,
-    overlap: int,
-    context: int,
-    options: Options | None,
-    warm_iterations: tuple[int, int],
-) -> tuple[np.ndarray, list[WindowStats]]:
-    nx, t_total = x_init.shape
-    x_out = x_init.T.copy()  # (T, nx)
-    P = np.ascontiguousarray(params.T)
-    stats: list[WindowStats] = []
-    committed, solved_to, mu = 0, 0, None
-    prev_start = 0
-    context = max(1, min(context, overlap)) if t_total > window else 0
-    while committed < t_total:
-        start = max(committed - context, 0) if committed > 0 else 0
-        end = min(start + window, t_total)
-        w = end - start
-        _warm_start(
-            fm, x_out, x_init, P, lower, upper, solved_to, end, warm_iterations, vel_max_per_frame
-        )
-        c = contact[start:end]
-        pr = Problem(P[start:end], s_acc, lower, upper, vel_max_per_frame, fm.ground_lower_m,
-                     c[1:] & c[:-1], committed - start)  # fmt: skip
-        mu0 = _shift(mu, start - prev_start, w, nx, fm.n_ground) if mu is not None else None
-        X, mu, info = solve_window(fm, x_out[start:end], pr, options, mu0)
-        prev_start = start
-        keep_to = end if end == t_total else end - (overlap - context)
-        x_out[start:end] = X
-        solved_to = end
+    def solve(
+        self, win: Window, X0: np.ndarray, carry: Multipliers | None
+    ) -> tuple[np.ndarray, Multipliers, WindowInfo]:
+        X, mu, info = solve_window(self.fm, X0, win, self.options, carry)
         status = "converged" if info.converged else "max_iter"
-        stats.append(WindowStats(start, end, status, info.iterations, info.seconds))
-        committed = keep_to
-    return x_out.T.copy(), stats
+        return X, mu, WindowInfo(status, info.iterations, info.seconds)
 
-
-#: Shortest segment a worker gets (frames): below this the seams cost more than they save.
-MIN_SEGMENT = 90
-_FORKED: tuple | None = None  # the arguments of solve_parallel, inherited by forked workers
-
-
-def segments(t_total: int, workers: int, pad: int) -> list[tuple[int, int, int, int]]:
-    """(solve start, solve end, keep start, keep end) of each worker's segment.
-
-    The clip is cut into ``workers`` equal parts (fewer if a part would be shorter than
-    ``MIN_SEGMENT``); each part is solved with ``pad`` extra frames on both sides so that
-    the frames it keeps see their neighbours, as the window overlap does.
-    """
-    n = max(1, min(workers, t_total // MIN_SEGMENT))
-    cuts = np.linspace(0, t_total, n + 1).round().astype(int)
-    return [(max(a - pad, 0), min(b + pad, t_total), a, b) for a, b in zip(cuts[:-1], cuts[1:])]
-
-
-def _segment(i: int) -> tuple[np.ndarray, list[WindowStats]]:
-    """Worker: solve segment i of the forked ``solve_parallel`` call."""
-    assert _FORKED is not None
-    args, segs = _FORKED
-    fm, x_init, params, s_acc, lower, upper, vmax, contact, *rest = args
-    a, b = segs[i][:2]
-    return _solve_sequential(fm, x_init[:, a:b], params[:, a:b], s_acc, lower, upper, vmax,
-                             contact[a:b], *rest)  # fmt: skip
-
-
-def _can_fork() -> bool:
-    import multiprocessing as mp
-
-    return "fork" in mp.get_all_start_methods() and not mp.current_process().daemon
-
-
-def solve_parallel(
-    fm: FrameModel,
-    x_init: np.ndarray,
-    params: np.ndarray,
-    s_acc: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    vel_max_per_frame: np.ndarray,
-    contact: np.ndarray,
-    window: int = 300,
-    overlap: int = 30,
-    context: int = 3,
-    options: Options | None = None,
-    warm_iterations: tuple[int, int] = (40, 6),
-    workers: int = 2,
-) -> tuple[np.ndarray, list[WindowStats]]:
-    """The windowed solve split over ``workers`` processes, stitched by seam windows.
-
-    Windows depend on their predecessor, so the clip is cut into segments instead, each
-    solved window by window in its own (forked: the compiled model is inherited, nothing
-    is rebuilt) process, with ``overlap`` frames of padding on both sides. At every cut
-    the two segments' trajectories differ slightly; a seam window of ``2 overlap``
-    frames around the cut re-solves it from the stitched trajectory with ``context``
-    frames held fixed at each end (velocity and acceleration continuity with both
-    neighbours), so every hard constraint holds across the cut. Without ``fork`` (or
-    inside a daemonic worker, where processes cannot start children) the segments run
-    one after the other: same result, one core.
-    """
-    global _FORKED
-    nx, t_total = x_init.shape
-    pad = overlap
-    segs = segments(t_total, workers, pad)
-    args = (fm, x_init, params, s_acc, lower, upper, vel_max_per_frame, contact, window,
-            overlap, context, options, warm_iterations)  # fmt: skip
-    if len(segs) == 1:
-        return _solve_sequential(*args)
-    _FORKED = (args, segs)
-    try:
-        if _can_fork():
-            import multiprocessing as mp
-
-            with mp.get_context("fork").Pool(len(segs)) as pool:
-                parts = pool.map(_segment, range(len(segs)))
-        else:
-            parts = [_segment(i) for i in range(len(segs))]
-    finally:
-        _FORKED = None
-    x = np.empty((t_total, nx))
-    stats: list[WindowStats] = []
-    for (a, _, ka, kb), (xs, st) in zip(segs, parts):
-        x[ka:kb] = xs.T[ka - a : kb - a]
-        stats += [w._replace(start=w.start + a, end=w.end + a) for w in st]
-    P = np.ascontiguousarray(params.T)
-    k = max(1, min(context, overlap))
-    for _, _, cut, _ in segs[1:]:  # seams: re-solve around each cut, ends held
-        s0, s1 = max(cut - overlap, 0), min(cut + overlap, t_total)
-        c = contact[s0:s1]
-        pr = Problem(P[s0:s1], s_acc, lower, upper, vel_max_per_frame, fm.ground_lower_m,
-                     c[1:] & c[:-1], k, k)  # fmt: skip
-        X, _, info = solve_window(fm, x[s0:s1], pr, options)
-        x[s0:s1] = X
-        status = "converged" if info.converged else "max_iter"
-        stats.append(WindowStats(s0, s1, status, info.iterations, info.seconds))
-    return x.T.copy(), stats
+    def carry_over(self, mu: Multipliers, offset: int, w: int) -> Multipliers:
+        """The multipliers of a window starting ``offset`` frames later, ``w`` frames long."""
+        return _shift(mu, offset, w, self.fm.nx, self.fm.n_ground)

@@ -1,4 +1,4 @@
-"""Whole-trajectory retargeting NLP (CasADi + IPOPT), solved in overlapping windows.
+"""Backend ``ipopt``: the window NLP through CasADi + IPOPT (MUMPS).
 
 One window of W frames is one NLP: variables are every frame's ``x = [base xyz, base
 rotation increment w, joints]``; the cost is the per-frame residuals of ``frame_model``
@@ -10,11 +10,6 @@ Hessian is Gauss-Newton (block-diagonal ``J^T J`` from the per-frame residual Ja
 plus the constant banded smoothness block) supplied to IPOPT as ``hess_lag``, and MUMPS
 uses the QAMD ordering (``mumps_pivot_order`` 6). A solver is built once per window length
 and reused for every window of every clip (targets, weights and bounds are parameters).
-
-Windows overlap: window k+1 starts ``context`` frames before the first frame window k did
-not commit; those frames are fixed to the committed values (continuity of velocity and
-acceleration), and the last ``overlap - context`` frames of a window are re-solved by the
-next one, which sees their future. Time and memory are linear in the clip length.
 """
 
 from __future__ import annotations
@@ -26,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from stages.retarget.frame_model import FrameModel
+from stages.retarget.solver.problem import Window, WindowInfo
 
 IPOPT_DEFAULTS: dict[str, Any] = {
     "ipopt.print_level": 0,
@@ -116,94 +112,44 @@ def build_window_solver(fm: FrameModel, n_frames: int, options: dict[str, Any]) 
     return WindowSolver(solver, w, int(G.numel()), int(V.numel()), int(S.numel()))
 
 
-class WindowStats(NamedTuple):
-    """What IPOPT did on one window."""
+class Ipopt:
+    """The IPOPT backend: one built NLP per window length, reused for every window."""
 
-    start: int
-    end: int
-    status: str
-    iterations: int
-    seconds: float
+    name = "ipopt"
 
+    def __init__(self, fm: FrameModel, options: dict[str, Any] | None = None) -> None:
+        self.fm, self.options = fm, dict(options or {})
+        self._solvers: dict[int, WindowSolver] = {}
 
-def solve_windows(
-    fm: FrameModel,
-    x_init: np.ndarray,
-    params: np.ndarray,
-    s_acc: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    vel_max_per_frame: np.ndarray,
-    contact: np.ndarray,
-    window: int = 300,
-    overlap: int = 30,
-    context: int = 3,
-    options: dict[str, Any] | None = None,
-    solvers: dict[int, WindowSolver] | None = None,
-) -> tuple[np.ndarray, list[WindowStats]]:
-    """Solve the trajectory window by window.
-
-    Args:
-        x_init: (nx, T) warm start.
-        params: (n_param, T) per-frame parameters (see ``frame_model.param_layout``).
-        s_acc: (nx,) sqrt acceleration weights.
-        lower, upper: (nx,) variable bounds (joint limits; +-inf for the base).
-        vel_max_per_frame: (n,) joint velocity limit times the frame time, rad.
-        contact: (T, 2) bool, left/right human foot contact.
-        solvers: cache of built window solvers by length (reused across calls).
-
-    Returns:
-        x (nx, T) and one ``WindowStats`` per window.
-    """
-    nx, t_total = x_init.shape
-    options = options or {}
-    solvers = {} if solvers is None else solvers
-    x_out = x_init.copy()
-    stats: list[WindowStats] = []
-    committed = 0
-    context = max(1, min(context, overlap)) if t_total > window else 0
-    while committed < t_total:
-        start = max(committed - context, 0) if committed > 0 else 0
-        end = min(start + window, t_total)
-        w = end - start
-        if w not in solvers:
-            solvers[w] = build_window_solver(fm, w, options)
-        ws = solvers[w]
-        lbx = np.repeat(lower[:, None], w, axis=1)
-        ubx = np.repeat(upper[:, None], w, axis=1)
-        n_fixed = committed - start
-        if n_fixed > 0:
-            lbx[:, :n_fixed] = ubx[:, :n_fixed] = x_out[:, start:committed]
-        lbg = [np.repeat(fm.ground_lower_m[:, None], w, axis=1).T.ravel()]
-        ubg = [np.full(ws.n_ground, np.inf)]
-        vmax = np.repeat(vel_max_per_frame[:, None], w - 1, axis=1).T.ravel()
-        lbg.append(-vmax)
-        ubg.append(vmax)
-        c = contact[start:end]
-        both = c[1:] & c[:-1]  # (w-1, 2)
-        fixed = np.repeat(both, 2, axis=1).ravel()  # rows: lx, ly, rx, ry per pair
-        lbg.append(np.where(fixed, 0.0, -np.inf))
-        ubg.append(np.where(fixed, 0.0, np.inf))
+    def solve(
+        self, win: Window, X0: np.ndarray, carry: None
+    ) -> tuple[np.ndarray, None, WindowInfo]:
+        """Solve one window from X0 (W, nx); held frames are fixed by equal bounds."""
+        fm, (w, nx) = self.fm, X0.shape
+        if w not in self._solvers:
+            self._solvers[w] = build_window_solver(fm, w, self.options)
+        ws = self._solvers[w]
+        lbx = np.repeat(win.lower[None, :], w, axis=0)
+        ubx = np.repeat(win.upper[None, :], w, axis=0)
+        held = np.zeros(w, bool)
+        held[: win.n_fixed] = True
+        held[w - win.n_fixed_tail :] = True
+        lbx[held] = ubx[held] = X0[held]
+        fixed = np.repeat(win.stance, 2, axis=1).ravel()  # rows: lx, ly, rx, ry per pair
+        vmax = np.tile(win.vmax, w - 1)
+        lbg = np.concatenate([np.tile(win.ground_lower_m, w), -vmax, np.where(fixed, 0.0, -np.inf)])
+        ubg = np.concatenate([np.full(ws.n_ground, np.inf), vmax, np.where(fixed, 0.0, np.inf)])
         tic = time.perf_counter()
-        sol = ws.solver(
-            x0=x_out[:, start:end].T.ravel(),
-            p=np.concatenate([params[:, start:end].T.ravel(), s_acc]),
-            lbx=lbx.T.ravel(),
-            ubx=ubx.T.ravel(),
-            lbg=np.concatenate(lbg),
-            ubg=np.concatenate(ubg),
-        )
+        sol = ws.solver(x0=X0.ravel(), p=np.concatenate([win.P.ravel(), win.s_acc]),
+                        lbx=lbx.ravel(), ubx=ubx.ravel(), lbg=lbg, ubg=ubg)  # fmt: skip
         seconds = time.perf_counter() - tic
         st = ws.solver.stats()
-        x_win = np.asarray(sol["x"]).reshape(w, nx).T
-        keep_to = end if end == t_total else end - (overlap - context)
-        x_out[:, committed:keep_to] = x_win[:, committed - start : keep_to - start]
-        # Frames past keep_to: warm start for the next window from this solve.
-        x_out[:, keep_to:end] = x_win[:, keep_to - start :]
-        stats.append(
-            WindowStats(
-                start, end, str(st.get("return_status")), int(st.get("iter_count", 0)), seconds
-            )
+        X = np.asarray(sol["x"]).reshape(w, nx)
+        return (
+            X,
+            None,
+            WindowInfo(str(st.get("return_status")), int(st.get("iter_count", 0)), seconds),
         )
-        committed = keep_to
-    return x_out, stats
+
+    def carry_over(self, carry: None, offset: int, w: int) -> None:
+        return None

@@ -1,0 +1,122 @@
+"""The warm start every backend starts from: per-frame IK, boxed by the velocity limits.
+
+Frames are solved in chunks of a few frames, each chunk started from the last solved
+frame (its base moved with the start guess), by Levenberg-Marquardt on the per-frame
+residual batched over the chunk (one compiled evaluation and one batched solve per
+iteration). Rules:
+
+* Continuity: a chunk starts from the previous frame, so the pass follows one branch of
+  the inverse kinematics. Independent frames can settle in different branches (an arm
+  flipped to the mirrored shoulder decomposition), which a velocity-limited solve cannot
+  undo.
+* Velocity box: frame ``a + k`` of a chunk may move at most ``(k + 1) vmax`` from the
+  frame before the chunk, and the chunk is then clamped frame after frame to ``vmax``, so
+  the start respects the velocity limits as the solution must. Near a singular arm pose
+  the unbounded IK step jumps branches in one frame; the box forbids that. Chunks are
+  short because the box of the k-th frame is k times wider.
+* Off the limits: each chunk starts ``margin`` x the range inside the joint limits and the
+  IK keeps every joint ``inset`` x its range inside them (the coupled solve may use the
+  whole range). A joint on a limit hides the joints above it from the keypoints (an elbow
+  straight at 0 gives the upper-arm twist no gradient), so a pass that parks a joint on a
+  limit cannot bring it back.
+
+The values (chunk 2, margin 0.08, inset 0.06) were measured on the shipped clips
+(docs/retargeting.md, "Warm start").
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from stages.retarget.compiled import evaluate_full
+from stages.retarget.frame_model import FrameModel
+from stages.retarget.solver.problem import Problem
+
+
+class WarmStart(NamedTuple):
+    """Settings of the warm start."""
+
+    first_iterations: int = 40  # the clip's first frame, from the rest pose
+    iterations: int = 6  # every later chunk, from the previous frame
+    chunk: int = 2  # frames per batched solve
+    margin: float = 0.08  # start of a chunk, fraction of each joint range inside the limits
+    inset: float = 0.06  # the IK's bounds, fraction of each joint range inside the limits
+
+
+DEFAULT_WARM_START = WarmStart()
+
+
+def warm_start(
+    pr: Problem, x_out: np.ndarray, begin: int, end: int, ws: WarmStart = DEFAULT_WARM_START
+) -> None:
+    """Write the warm start of frames [begin, end) into ``x_out`` (T, nx), in place.
+
+    Frame ``begin - 1`` must already hold a solution (the previous window's) unless
+    ``begin`` is 0.
+    """
+    fm, P, lower, upper = pr.fm, pr.P, pr.lower, pr.upper
+    if begin == 0:
+        x_out[0:1] = batched_frame_solve(fm, x_out[0:1], P[0:1], lower, upper, ws.first_iterations)
+        begin = 1
+    rng = np.where(np.isfinite(upper - lower), upper - lower, 0.0)
+    span = rng * ws.margin
+    lower, upper = lower + rng * ws.inset, upper - rng * ws.inset
+    nx = x_out.shape[1]
+    step = np.concatenate([np.full(nx - len(pr.vmax), np.inf), pr.vmax])
+    for a in range(begin, end, ws.chunk):
+        b = min(a + ws.chunk, end)
+        ref = x_out[a - 1].copy()
+        x_out[a:b] = np.clip(ref, lower + span, upper - span)
+        k = np.arange(1, b - a + 1)[:, None]
+        lo = np.minimum(np.maximum(lower, ref - k * step), upper)
+        hi = np.maximum(np.minimum(upper, ref + k * step), lower)
+        x_out[a:b] = np.clip(x_out[a:b], lo, hi)
+        x_out[a:b, 0:3] += pr.x_init[a:b, 0:3] - pr.x_init[a - 1, 0:3]
+        x_out[a:b] = batched_frame_solve(fm, x_out[a:b], P[a:b], lo, hi, ws.iterations)
+        for t in range(a, b):
+            np.clip(x_out[t], x_out[t - 1] - step, x_out[t - 1] + step, out=x_out[t])
+
+
+def batched_frame_solve(
+    fm: FrameModel,
+    X: np.ndarray,
+    P: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    iterations: int,
+    lam: float = 1e-2,
+) -> np.ndarray:
+    """Levenberg-Marquardt IK of independent frames at once: X (W, nx) start, P (W, n_param).
+
+    Each iteration is one compiled evaluation over all frames and one batched nx x nx
+    solve. Each frame keeps its own damping and only accepts steps that lower its cost;
+    steps are projected on the bounds (scalars or (W, nx) per-frame boxes).
+    """
+    X = X.copy()
+    w, nx = X.shape
+    r, H, g = evaluate_full(fm, X, P)[:3]
+    H, g = _sym_batch(H), g[:, :, 0]
+    cost = 0.5 * np.einsum("ti,ti->t", r[:, :, 0], r[:, :, 0])
+    lam_t = np.full(w, lam)
+    d = np.arange(nx)
+    for _ in range(iterations):
+        A = H.copy()
+        A[:, d, d] += lam_t[:, None] * (H[:, d, d] + 1e-6)
+        dx = -np.linalg.solve(A, g[:, :, None])[:, :, 0]
+        Xn = np.clip(X + dx, lower, upper)
+        rn, Hn, gn = evaluate_full(fm, Xn, P)[:3]
+        cn = 0.5 * np.einsum("ti,ti->t", rn[:, :, 0], rn[:, :, 0])
+        ok = cn < cost
+        X[ok], H[ok], g[ok], cost[ok] = Xn[ok], _sym_batch(Hn[ok]), gn[ok, :, 0], cn[ok]
+        lam_t = np.where(ok, np.maximum(lam_t / 3.0, 1e-7), lam_t * 5.0)
+    return X
+
+
+def _sym_batch(h_triu: np.ndarray) -> np.ndarray:
+    """(W, n, n) upper triangles -> symmetric matrices."""
+    h = h_triu + h_triu.transpose(0, 2, 1)
+    d = np.arange(h.shape[1])
+    h[:, d, d] *= 0.5
+    return h

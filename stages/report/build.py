@@ -7,14 +7,17 @@ import shutil
 from pathlib import Path
 
 from runner.report import CSS, ReportContext, Section, write_atomic
-from stages.report.clip_page import clip_href, write_clip_page
+from stages.report.clip_page import CLIPS_DIR, clip_href, item_stages, safe_name, write_clip_page
 from stages.report.config import report_config
 from stages.report.fmt import unit_of
 from stages.report.matrix import build_matrix
 from stages.report.matrix_html import counts_html, legend_html, matrix_html
+from stages.report.player_html import clip_tracks, human_dir, player_html
 from stages.report.summaries import segmentation_html, synthesis_html
 
-STATIC = Path(__file__).resolve().parent / "static"
+HERE = Path(__file__).resolve().parent
+SHIPPED_VENDOR = ("player-vendor.min.js", "uPlot.iife.min.js", "uPlot.min.css", "LICENSE.three",
+                  "LICENSE.uplot", "LICENSE.urdf-loader", "README.md")  # fmt: skip
 ASSETS = "assets"
 
 
@@ -26,8 +29,10 @@ def build_sections(ctx: ReportContext) -> list[Section]:
     m = build_matrix(ctx, config)
     out: list[Section] = []
     if m.rows:
+        robot_js: dict[str, Path] = {}
         for item in m.rows:
-            write_clip_page(ctx, m, item, config.trajectory_stages, player="")
+            player = _player(ctx, m, item, config.trajectory_stages, assets, robot_js)
+            write_clip_page(ctx, m, item, config.trajectory_stages, player=player)
 
         def href(item: str, column) -> str:
             return clip_href(item) + (f"#{column.anchor}" if column is not None else "")
@@ -56,13 +61,41 @@ def build_sections(ctx: ReportContext) -> list[Section]:
     return out
 
 
+def _player(
+    ctx: ReportContext,
+    m,
+    item: str,
+    kinds: tuple[str, ...],
+    assets: Path,
+    robot_js: dict[str, Path],
+) -> str:
+    """Write the clip's player data (and each robot's shared asset once); return the markup."""
+    from stages.report.player_data import write_clip_data
+    from stages.report.robot_assets import robot_asset
+
+    tracks = clip_tracks(ctx, m, item, item_stages(ctx, item, kinds))
+    if not tracks:
+        return ""
+    for t in tracks:
+        if t.robot not in robot_js:
+            robot_js[t.robot] = robot_asset(t.robot, assets)[0]
+    clips = ctx.report_dir / CLIPS_DIR
+    clips.mkdir(parents=True, exist_ok=True)
+    data_file = clips / f"{safe_name(item)}.data.js"
+    human = human_dir(ctx, item, tracks[0].trajectory_stage)
+    facts = write_clip_data(data_file, item, tracks, human, ctx.item_dir)
+    links = {r: ctx.rel(robot_js[r], clips) for r in facts["robots"]}
+    return player_html(
+        item, data_file.name, tracks, links, facts["frames"], facts["fps"], human is not None
+    )
+
+
 def _copy_static(assets: Path) -> None:
-    """Copy the static files (CSS, scripts) when they changed; a no-op run copies nothing."""
-    assets.mkdir(parents=True, exist_ok=True)
-    for src in STATIC.rglob("*"):
-        if not src.is_file():
-            continue
-        dst = assets / src.relative_to(STATIC)
+    """Copy the static files (CSS, scripts, vendored libraries with their licences) when they
+    changed; a no-op run copies nothing."""
+    files = [(p, assets / p.name) for p in (HERE / "static").iterdir() if p.is_file()]
+    files += [(HERE / "vendor" / n, assets / "vendor" / n) for n in SHIPPED_VENDOR]
+    for src, dst in files:
         if (
             dst.is_file()
             and dst.stat().st_size == src.stat().st_size

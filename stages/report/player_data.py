@@ -1,0 +1,151 @@
+"""A clip's data for the 3D player and its plots, as ``clips/<item>.data.js``.
+
+One ``MF.clip({...})`` call (a ``<script src>`` works from ``file://``, fetch does not) with
+the human skeleton and every robot's trajectory on one time grid (the first robot's fps),
+and, where a validation stage simulated the clip, the simulated robot and its foot
+contacts. Arrays are int16, little-endian, base64, each with its ``scale``
+(value = int / scale): positions in 0.1 mm steps up to +-3.2 m... are not enough for a
+walk, so positions use 1 mm (+-32 m), angles 1e-4 rad steps (+-3.2 rad) when they fit
+and 2e-4 rad otherwise, quaternions 1/32767.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stages.motion.motion import MOTION_FILE
+from stages.trajectory import TRAJECTORY_FILE, load_trajectory
+
+SIM_LOG = "sim_log.npz"  # written by the validate stage (docs/validation.md)
+LANE_M = 1.3  # sideways spacing of the figures in the player, m
+PLOT_JOINTS = 6  # joints per robot in the plots: those that move most in the clip
+
+
+@dataclass(frozen=True)
+class RobotTrack:
+    """One robot column of a clip: its trajectory stage and the stages simulating it."""
+
+    label: str
+    anchor: str
+    robot: str
+    trajectory_stage: str
+    sim_stages: tuple[tuple[str, str], ...]  # (stage, mode) with a sim_log.npz for the item
+
+
+def q16(values: np.ndarray, scale: float) -> dict[str, Any]:
+    v = np.rint(np.asarray(values, np.float64) * scale)
+    if np.abs(v).max(initial=0) > 32767:
+        raise ValueError(
+            f"values up to {np.abs(values).max():.3g} do not fit int16 at scale {scale:g}"
+        )
+    return {
+        "scale": scale,
+        "shape": list(v.shape),
+        "b64": base64.b64encode(v.astype("<i2").tobytes()).decode(),
+    }
+
+
+def angles16(values: np.ndarray) -> dict[str, Any]:
+    peak = float(np.abs(values).max(initial=0))
+    return q16(values, 1e4 if peak < 3.2 else 5e3 if peak < 6.5 else 1e3)
+
+
+def write_clip_data(
+    path: Path, item: str, tracks: list[RobotTrack], human_dir: Path | None, ctx_dir
+) -> dict:
+    """Write the data file; return what the page needs to know (robots, frames, fps)."""
+    trajs = [load_trajectory(ctx_dir(t.trajectory_stage, item) / TRAJECTORY_FILE) for t in tracks]
+    fps = trajs[0].fps
+    n = max(t.n_frames for t in trajs)
+    times = np.arange(n) / fps
+    figures: list[dict[str, Any]] = []
+    lane = 0
+    human = _human(human_dir / MOTION_FILE, times) if human_dir is not None else None
+    if human is not None:
+        human["lane_y_m"] = 0.0
+        lane = 1
+    for track, traj in zip(tracks, trajs):
+        q = _pad(traj.qpos, n)
+        base0 = q[0, :2].copy()
+        entry: dict[str, Any] = {
+            "label": track.label,
+            "anchor": track.anchor,
+            "robot": track.robot,
+            "stage": track.trajectory_stage,
+            "joint_names": list(traj.joint_names),
+            "frames": traj.n_frames,
+            "origin_xy_m": base0.tolist(),
+            "lane_y_m": LANE_M * lane,
+            "base_pos_m": q16(q[:, :3] - [*base0, 0.0], 1e3),
+            "base_quat": q16(q[:, 3:7], 32767),
+            "joints_rad": angles16(q[:, 7:]),
+            "plot_joints": _moving_joints(traj.joints_rad, traj.joint_names),
+            "sims": [],
+        }
+        for stage, mode in track.sim_stages:
+            sim = _sim(ctx_dir(stage, item) / SIM_LOG, times, traj.joint_names, base0)
+            if sim is not None:
+                entry["sims"].append({"stage": stage, "mode": mode, **sim})
+        figures.append(entry)
+        lane += 1
+    data = {"item": item, "fps": fps, "frames": n, "human": human, "robots": figures}
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(f"MF.clip({json.dumps(data, separators=(',', ':'))});\n")
+    tmp.replace(path)
+    return {"fps": fps, "frames": n, "robots": sorted({t.robot for t in tracks})}
+
+
+def _pad(q: np.ndarray, n: int) -> np.ndarray:
+    """A trajectory held at its last frame up to ``n`` frames (robots of one clip may differ by one)."""
+    return q if len(q) >= n else np.vstack([q, np.repeat(q[-1:], n - len(q), axis=0)])
+
+
+def _human(path: Path, times: np.ndarray) -> dict[str, Any] | None:
+    if not path.is_file():
+        return None
+    with np.load(path, allow_pickle=False) as d:
+        if "positions" not in d:
+            return None
+        pos, fps = d["positions"], float(d["fps"])
+        names, parents = [str(x) for x in d["joint_names"]], d["parents"].astype(int).tolist()
+    idx = np.clip(np.rint(times * fps).astype(int), 0, len(pos) - 1)
+    p = pos[idx].astype(np.float64)
+    p[:, :, :2] -= p[0, 0, :2]  # start over the origin of its lane
+    p[:, :, 2] -= p[:, :, 2].min()  # lowest point of the clip on the floor
+    return {"joint_names": names, "parents": parents, "positions_m": q16(p, 1e3)}
+
+
+def _sim(
+    path: Path, times: np.ndarray, joint_names: tuple[str, ...], base0: np.ndarray
+) -> dict[str, Any] | None:
+    """The simulated robot sampled on the clip's grid, up to where the simulation stopped."""
+    if not path.is_file():
+        return None
+    with np.load(path, allow_pickle=False) as d:
+        t, names = d["t_s"], [str(x) for x in d["joint_names"]]
+        if [n for n in joint_names if n not in names]:
+            return None
+        cols = [names.index(n) for n in joint_names]
+        keep = times <= t[-1] + 1e-9
+        idx = np.clip(np.searchsorted(t, times[keep]), 0, len(t) - 1)
+        base = d["base_pos_m"][idx] - [*base0, 0.0]
+        out = {
+            "frames": int(keep.sum()),
+            "base_pos_m": q16(base, 1e3),
+            "base_quat": q16(d["base_quat_wxyz"][idx], 32767),
+            "joints_rad": angles16(d["joints_rad"][idx][:, cols]),
+        }
+        if "foot_contact" in d:
+            out["foot_contact"] = q16(d["foot_contact"][idx].astype(np.int8), 1)
+    return out
+
+
+def _moving_joints(joints: np.ndarray, names: tuple[str, ...]) -> list[int]:
+    span = joints.max(axis=0) - joints.min(axis=0)
+    return sorted(np.argsort(-span)[:PLOT_JOINTS].tolist())

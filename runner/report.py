@@ -23,6 +23,7 @@ import importlib
 import importlib.metadata
 import json
 import os
+import re
 import sys
 from collections import Counter
 from collections.abc import Callable
@@ -33,6 +34,7 @@ from typing import Any
 from runner.plugins import BUILTIN_PACKAGE
 
 LAST_RUN = ".runner/last_run.json"
+SKIPPED = re.compile(r"upstream (\S+@\S+) failed")  # the scheduler's reason for a skipped task
 EXTENSION_GROUP = "runner.report"
 TABLE_FILES = ("metrics.json", "summary.json", "scores.json")
 MAX_COLUMNS = 24
@@ -123,9 +125,25 @@ class ReportContext:
         return self._status.get((stage, item))
 
     def failure(self, stage: str, item: str) -> str | None:
-        """The error (or skip reason) when the last run's task failed or was skipped."""
+        """The error when the last run's task failed; for a skipped task, the error of the
+        failed task upstream that caused it (``upstream S@I failed: <its error>``)."""
         status, error = self._status.get((stage, item), ("", ""))
-        return (error or status) if status in ("failed", "skipped") else None
+        if status not in ("failed", "skipped"):
+            return None
+        for _ in range(len(self._status)):  # follow "upstream stage@item failed" to its root
+            match = SKIPPED.fullmatch(error)
+            if status != "skipped" or not match:
+                break
+            up = tuple(match.group(1).split("@", 1))
+            if up not in self._status:
+                break
+            status, root_error = self._status[up]
+            error = (
+                root_error
+                if SKIPPED.fullmatch(root_error)
+                else f"upstream {match.group(1)} failed: {root_error}"
+            )
+        return error or status
 
     def failed_items(self, stage: str) -> list[str]:
         """Items whose task failed or was skipped in the last run (they have no outputs)."""

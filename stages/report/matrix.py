@@ -199,13 +199,11 @@ def _cell(
     ]
     for s in dict.fromkeys(stages_of_cell):
         status = ctx.status(s, item)
-        # a skipped task names the failed one upstream; report it only when nothing else did
-        if (
-            status
-            and status[0] == "failed"
-            or (status and status[0] == "skipped" and s == cell.trajectory_stage)
+        # a skipped task stands for a failure upstream: shown once, at the trajectory stage
+        if status and (
+            status[0] == "failed" or (status[0] == "skipped" and s == cell.trajectory_stage)
         ):
-            cell.failures.append((s, first_line(status[1]) or status[0]))
+            cell.failures.append((s, first_line(ctx.failure(s, item) or "") or status[0]))
     for verdict, s in pairs:
         if s in col.trajectory_stages and s != cell.trajectory_stage:
             continue

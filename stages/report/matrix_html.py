@@ -36,7 +36,7 @@ def counts_html(m: Matrix) -> str:
     }
     spans = "".join(f"<span class='s-{k}'>{c[k]} {names[k]}</span>" for k in names if c[k])
     return (
-        f"<p class='counts'>{len(m.rows)} clips × {len(m.columns)} robots: {spans}"
+        f"<p class='counts'>{_n(len(m.rows), 'clip')} × {_n(len(m.columns), 'robot')}: {spans}"
         " — hover a cell for its numbers, click it for the clip's page and 3D player.</p>"
     )
 
@@ -119,3 +119,7 @@ def legend_html(verdicts: tuple[Verdict, ...], unit_of) -> str:
         "<table><tr><th>metric</th><th>from stage</th><th>good if</th><th>bad if</th></tr>"
         f"{''.join(rows)}</table></div>"
     )
+
+
+def _n(count: int, noun: str) -> str:
+    return f"{count} {noun}{'' if count == 1 else 's'}"

@@ -2,11 +2,11 @@
 
 One ``MF.clip({...})`` call (a ``<script src>`` works from ``file://``, fetch does not) with
 the human skeleton and every robot's trajectory on one time grid (the first robot's fps),
-and, where a validation stage simulated the clip, the simulated robot and its foot
-contacts. Arrays are int16, little-endian, base64, each with its ``scale``
-(value = int / scale): positions in 0.1 mm steps up to +-3.2 m... are not enough for a
-walk, so positions use 1 mm (+-32 m), angles 1e-4 rad steps (+-3.2 rad) when they fit
-and 2e-4 rad otherwise, quaternions 1/32767.
+the stance schedule when the trajectory has one, and, where a validation stage simulated
+the clip, the simulated robot and its foot contacts. Arrays are int16 little-endian in
+base64 with a ``scale`` (value = int / scale): positions in mm (+-32 m), angles in 1e-4 rad
+(2e-4 or 1e-3 rad when larger than 3.2 or 6.5 rad), quaternions in 1/32767, which halves
+the float32 size at a resolution far below what a screen shows.
 """
 
 from __future__ import annotations
@@ -88,6 +88,9 @@ def write_clip_data(
             "plot_joints": _moving_joints(traj.joints_rad, traj.joint_names),
             "sims": [],
         }
+        if traj.contacts is not None:  # the stance schedule the trajectory was made for
+            entry["contacts"] = q16(_pad(traj.contacts.astype(np.int8), n), 1)
+            entry["foot_names"] = list(traj.foot_names)
         for stage, mode in track.sim_stages:
             sim = _sim(ctx_dir(stage, item) / SIM_LOG, times, traj.joint_names, base0)
             if sim is not None:

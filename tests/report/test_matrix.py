@@ -63,6 +63,7 @@ def test_cells_columns_and_failures(tmp_path: Path) -> None:
     assert jump_a.status == "bad"  # it fell
     jump_b = m.cell("jump", beta)
     assert jump_b.status == "failed" and jump_b.failures == [("rt_b", "StageError: no solution")]
+    assert ctx.failure("free_b", "jump") == "upstream rt_b@jump failed: StageError: no solution\nmore"
     walk_b = m.cell("walk", beta)
     assert walk_b.group_status("kinematic") == "bad"
     assert walk_b.group_status("physical") == "failed"

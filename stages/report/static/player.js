@@ -50,7 +50,11 @@
     });
     loader.loadMeshCb = (path, manager, _material, done) => {
       const key = spec.meshes[path] ? path : byBase[path.split("/").pop()];
-      if (!key) { done(null, new Error("mesh " + path + " is not in robot.js")); return; }
+      if (!key) {
+        console.error("player: mesh " + path + " of " + spec.name + " is not in its robot.js");
+        done(null, new Error("mesh " + path + " missing"));
+        return;
+      }
       if (!spec._geoms[key]) {
         const g = stl.parse(bytes(spec.meshes[key]).buffer);
         g.computeVertexNormals();
@@ -189,11 +193,15 @@
       });
     });
 
+    let meshes = 0;
+    scene.traverse((o) => { if (o.isMesh && o.geometry && o.geometry.attributes.position) meshes += 1; });
+    view.dataset.meshes = String(meshes); // read by the browser test: the robots' meshes are drawn
+
     const camera = new THREE.PerspectiveCamera(40, width / height, 0.05, 200);
     camera.up.set(0, 0, 1);
     const mid = lanes.length ? (Math.min(...lanes) + Math.max(...lanes)) / 2 : 0;
     const spread = lanes.length ? Math.max(...lanes) - Math.min(...lanes) : 0;
-    camera.position.set(3.2 + spread, mid - 0.6 * spread - 1.5, 1.6);
+    camera.position.set(3.4 + 0.9 * spread, mid - 0.35 * spread - 2.0, 1.6);
     const controls = new V.OrbitControls(camera, renderer.domElement);
     controls.target.set(0, mid, 0.8);
     controls.update();
@@ -283,6 +291,15 @@
         series.push({ label: r.joint_names[j] + " (rad)", stroke: palette[k % palette.length], width: 1.2,
           value: (u, v) => (v == null ? "" : v.toFixed(3) + " rad") });
       });
+      if (r.contacts) {
+        const c = decode(r.contacts);
+        const f = r.foot_names.length;
+        r.foot_names.forEach((name, k) => {
+          cols.push(time.map((_, t) => (c[t * f + k] > 0 ? 3 + 0.6 * k : null)));
+          series.push({ label: name + " stance (planned)", stroke: "#59a14f", width: 4, scale: "contact",
+            spanGaps: false, value: (u, v) => (v == null ? "no" : "yes") });
+        });
+      }
       const sim = r.sims.find((s) => s.mode === "free") || r.sims[0];
       if (sim && sim.foot_contact) {
         const c = decode(sim.foot_contact);

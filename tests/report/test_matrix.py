@@ -39,8 +39,18 @@ def test_cells_columns_and_failures(tmp_path: Path) -> None:
     _write(out, "help_a", "walk", {"assist_force_mean_weight_ratio": 0.5})
     _write(out, "free_a", "jump", {"fell": True, "fall_time_s": 1.2})
     tasks = [
-        {"stage": "rt_b", "item": "jump", "status": "failed", "error": "StageError: no solution\nmore"},
-        {"stage": "free_b", "item": "jump", "status": "skipped", "error": "upstream rt_b@jump failed"},
+        {
+            "stage": "rt_b",
+            "item": "jump",
+            "status": "failed",
+            "error": "StageError: no solution\nmore",
+        },
+        {
+            "stage": "free_b",
+            "item": "jump",
+            "status": "skipped",
+            "error": "upstream rt_b@jump failed",
+        },
         {"stage": "free_b", "item": "walk", "status": "failed", "error": "MuJoCo: unstable"},
     ]
     ctx = ReportContext(out, out / "report", "p.yaml", stages, tasks)
@@ -63,7 +73,9 @@ def test_cells_columns_and_failures(tmp_path: Path) -> None:
     assert jump_a.status == "bad"  # it fell
     jump_b = m.cell("jump", beta)
     assert jump_b.status == "failed" and jump_b.failures == [("rt_b", "StageError: no solution")]
-    assert ctx.failure("free_b", "jump") == "upstream rt_b@jump failed: StageError: no solution\nmore"
+    assert (
+        ctx.failure("free_b", "jump") == "upstream rt_b@jump failed: StageError: no solution\nmore"
+    )
     walk_b = m.cell("walk", beta)
     assert walk_b.group_status("kinematic") == "bad"
     assert walk_b.group_status("physical") == "failed"

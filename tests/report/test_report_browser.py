@@ -76,12 +76,16 @@ def test_clip_page_and_player(report: Path) -> None:
     with open_page(page_path, height=900) as p:
         page = p.page
         assert broken_links(page, page_path, report) == []
-        page.wait_for_function("() => Number(document.getElementById('mf-view').dataset.meshes) > 0")
+        page.wait_for_function(
+            "() => Number(document.getElementById('mf-view').dataset.meshes) > 0"
+        )
         meshes = int(page.get_attribute("#mf-view", "data-meshes"))
         assert meshes >= 30  # Qinglong's URDF visuals: 31 STL meshes and the torso box
         assert page.get_attribute("#mf-frame", "data-frame") == "0"
         page.click("#mf-play")
-        page.wait_for_function("() => Number(document.getElementById('mf-frame').dataset.frame) > 10")
+        page.wait_for_function(
+            "() => Number(document.getElementById('mf-frame').dataset.frame) > 10"
+        )
         page.click("#mf-play")  # pause
         frame = int(page.get_attribute("#mf-frame", "data-frame"))
         assert int(page.input_value("#mf-slider")) == frame  # the slider follows the player

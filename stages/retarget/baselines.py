@@ -69,8 +69,9 @@ def finish_item(
     from stages.retarget.metrics import trajectory_metrics
     from stages.retarget.write import write_item
 
-    metrics = trajectory_metrics(m.robot, qpos, fps, m.targets.positions_m, m.contact,
-                                 m.targets.human_m)
+    metrics = trajectory_metrics(
+        m.robot, qpos, fps, m.targets.positions_m, m.contact, m.targets.human_m
+    )
     metrics.update(method=method, robot=m.robot.name, solve_seconds=seconds,
                    fps_solved=qpos.shape[0] / max(seconds, 1e-9),
                    profile=m.targets.mapping.profile, **(extra or {}))  # fmt: skip

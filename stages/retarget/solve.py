@@ -19,6 +19,8 @@ from stages.retarget.contacts import foot_contacts
 from stages.retarget.frame_model import pack_params
 from stages.retarget.mapping import ORIENTED, Targets, map_motion
 from stages.retarget.solver import Problem, Windowing, WindowStats, make_backend, solve
+from stages.retarget.solver.constraints import violated, violations
+from stages.retarget.solver.problem import CONVERGED, objective
 
 #: Default cost weights; ``keypoint_scale`` multiplies ``position`` per keypoint.
 DEFAULT_WEIGHTS: dict[str, float] = {
@@ -37,6 +39,30 @@ KEYPOINT_SCALE: dict[str, float] = {
 }  # fmt: skip
 
 
+#: A repair after the solve (base lift, joint clip) larger than this is a violation.
+LIFT_TOLERANCE_M = 1e-3  # the ground family's tolerance (solver.constraints)
+CLIP_TOLERANCE_RAD = 1e-4  # the position family's tolerance
+
+
+class Repair(NamedTuple):
+    """What was changed after the solve: the base lift onto the floor, the joint clip."""
+
+    lift_m: np.ndarray  # (T,) base raised, m
+    clip_rad: np.ndarray  # (T, n) joint angle moved onto its limit, rad
+
+    def metrics(self, joint_names: tuple[str, ...]) -> dict[str, Any]:
+        """``post_lift_m`` / ``post_clip_rad`` (largest), the frames and values beyond the
+        tolerances and the clipped joints with their largest amount."""
+        per_joint = self.clip_rad.max(axis=0) if len(self.clip_rad) else np.zeros(len(joint_names))
+        return {
+            "post_lift_m": float(self.lift_m.max(initial=0.0)),
+            "post_lift_frames": int(np.sum(self.lift_m > LIFT_TOLERANCE_M)),
+            "post_clip_rad": float(self.clip_rad.max(initial=0.0)),
+            "post_clip_values": int(np.sum(self.clip_rad > CLIP_TOLERANCE_RAD)),
+            "post_clip_joints": {j: float(a) for j, a in zip(joint_names, per_joint) if a > 0},
+        }
+
+
 class Result(NamedTuple):
     """A retargeted clip."""
 
@@ -45,6 +71,14 @@ class Result(NamedTuple):
     contact: np.ndarray  # (T, 2) bool
     windows: list[WindowStats]
     seconds: dict[str, float]  # map, nlp (warm start + solve), total, cpu
+    max_violation: dict[str, float]  # per constraint family, of the solver's own output
+    repair: Repair
+    objective: float  # the NLP's cost of the solver's output over the whole clip
+
+    @property
+    def converged(self) -> bool:
+        """Every window converged and no constraint family is violated over the clip."""
+        return all(w.status == CONVERGED for w in self.windows) and not violated(self.max_violation)
 
 
 def base_reference(robot: Any, targets: Targets) -> tuple[np.ndarray, np.ndarray]:
@@ -89,7 +123,7 @@ def retarget_nlp(
     weights: dict[str, float] | None = None,
     window: int = 300,
     overlap: int = 30,
-    ipopt: dict[str, Any] | None = None,
+    solver_options: dict[str, Any] | None = None,
     skeleton: dict[str, str] | None = None,
     mapping_overrides: dict[str, Any] | None = None,
     solver: str = "banded",
@@ -97,8 +131,8 @@ def retarget_nlp(
 ) -> Result:
     """Retarget one clip by the windowed whole-trajectory NLP.
 
-    ``solver``: a backend of ``stages.retarget.solver`` (``banded``, the default, or
-    ``ipopt``; ``ipopt`` holds extra IPOPT options). ``workers`` > 1 solves segments of
+    ``solver``: a backend of ``stages.retarget.solver`` (``banded``, the default,
+    ``fatrop`` or ``ipopt``; ``solver_options`` are that solver's own options). ``workers`` > 1 solves segments of
     the clip in that many processes (``solver.windows``). ``seconds["cpu"]`` is this
     process's CPU time: on a loaded machine it measures the per-core cost that wall time
     does not.
@@ -109,7 +143,7 @@ def retarget_nlp(
     targets = map_motion(motion, robot, fps, skeleton, mapping_overrides)
     contact = foot_contacts(targets.human_feet_m, fps)
     fm = compiled_frame_model(robot)
-    backend = make_backend(solver, fm, ipopt)
+    backend = make_backend(solver, fm, robot, solver_options)
     P, q_ref = make_params(robot, targets, w)
     _, base_pos = base_reference(robot, targets)
     t_map = time.perf_counter() - tic
@@ -127,29 +161,35 @@ def retarget_nlp(
     pr = Problem(fm, np.ascontiguousarray(P.T), x0.T.copy(), s_acc, lower, upper, vel, contact)
     tic = time.perf_counter()
     x, stats = solve(pr, backend, Windowing(window, overlap), workers)
-    x = x.T.copy()
-    lift_to_ground(fm, x, P, margin_m=0.0)  # what the solver's tolerance left, < 0.5 mm
     t_nlp = time.perf_counter() - tic
+    whole = pr.window(0, n_frames, 0)
+    max_violation, cost = violations(fm, x, whole), objective(fm, x, whole)
+    x = x.T.copy()
+    lift = lift_to_ground(fm, x, P, margin_m=0.0)  # within the solver's ground tolerance
     qpos = to_qpos(fm, x, P)
+    clip = np.maximum(0.0, np.maximum(qpos[:, 7:] - lim.upper_rad, lim.lower_rad - qpos[:, 7:]))
     qpos[:, 7:] = np.clip(qpos[:, 7:], lim.lower_rad, lim.upper_rad)
     seconds = {"map": t_map, "nlp": t_nlp, "total": t_map + t_nlp,
                "cpu": time.process_time() - cpu}  # this process only (not forked workers)  # fmt: skip
-    return Result(qpos, targets, contact, stats, seconds)
+    return Result(qpos, targets, contact, stats, seconds, max_violation, Repair(lift, clip), cost)
 
 
-def lift_to_ground(fm: Any, x: np.ndarray, P: np.ndarray, margin_m: float = 1e-4) -> None:
+def lift_to_ground(fm: Any, x: np.ndarray, P: np.ndarray, margin_m: float = 1e-4) -> np.ndarray:
     """Raise each frame's base until its foot collision points are on or above the floor.
 
     A vertical shift of the base moves every point by the same amount and changes no
     joint, velocity or horizontal foot position; it removes the sub-millimetre violations
-    the solver's tolerance allows. Frames already clear are not moved.
+    the solver's tolerance allows. Frames already clear are not moved. Returns the lift
+    of each frame, m.
     """
     from stages.retarget.frame_model import GROUND_POINTS
 
     g = np.asarray(fm.ground.map(x.shape[1])(x, P)[0])
     n_feet = fm.n_ground - len(GROUND_POINTS)  # foot points first, then the limb points
     low = (g[:n_feet] - fm.ground_lower_m[:n_feet, None]).min(axis=0)
-    x[2] += np.where(low < margin_m, margin_m - low, 0.0)
+    lift = np.where(low < margin_m, margin_m - low, 0.0)
+    x[2] += lift
+    return lift
 
 
 def to_qpos(fm: Any, x: np.ndarray, P: np.ndarray) -> np.ndarray:

@@ -24,10 +24,13 @@ class RetargetParams(Params):
     overlap: int = Field(30, ge=2)  # frames re-solved by the next window
     weights: dict[str, float] = {}  # overrides of solve.DEFAULT_WEIGHTS
     # backends of stages.retarget.solver, same NLP and warm start (docs/retargeting.md)
-    solver: Literal["banded", "ipopt"] = "banded"
+    solver: Literal["banded", "fatrop", "ipopt"] = "banded"
+    # keep (and mark red) a result whose windows did not converge instead of failing the task
+    allow_unconverged: bool = False
     # processes solving segments of a clip at once (seams re-solved after)
     workers: int = Field(1, ge=1)
     ipopt: dict[str, float | int | str] = {}  # extra IPOPT options, e.g. {"ipopt.max_iter": 100}
+    fatrop: dict[str, float | int | str] = {}  # extra fatrop options, e.g. {"max_iter": 100}
     skeleton: dict[str, str] | None = None  # role -> joint for skeletons no profile knows
     mapping: dict[str, Any] = {}  # {"alpha": {chain: x}, "beta_m": {keypoint: [x, y, z]}}
     # trajectory.csv layout; auto: openloong for qinglong, unitree_lafan for unitree_g1, else plain
@@ -103,7 +106,8 @@ class RetargetStage(Stage):
         try:
             res = retarget_nlp(
                 motion, robot, params.fps, dict(params.weights), params.window, params.overlap,
-                dict(params.ipopt), params.skeleton, dict(params.mapping), solver=params.solver,
+                dict(getattr(params, params.solver, {})), params.skeleton, dict(params.mapping),
+                solver=params.solver,
                 workers=params.workers,
             )  # fmt: skip
         except (SkeletonProfileError, MappingParamError) as exc:
@@ -119,9 +123,7 @@ class RetargetStage(Stage):
             solve_seconds=res.seconds["total"],
             seconds=res.seconds,
             fps_solved=n / max(res.seconds["total"], 1e-9),
-            ipopt_status=sorted({w.status for w in res.windows}),
-            ipopt_iterations=sum(w.iterations for w in res.windows),
-            windows=len(res.windows),
+            **convergence_metrics(res, robot),
             contact_frames_pct=[float(100 * c) for c in res.contact.mean(axis=0)],
             profile=res.targets.mapping.profile,
         )
@@ -134,4 +136,46 @@ class RetargetStage(Stage):
             "chain_alpha": mp.chain_alpha,
             "human_floor_m": mp.human_floor_m,
         }
+        if not res.converged and not params.allow_unconverged:
+            raise StageError(f"{inputs.path}: {unconverged_message(res)}")
         write_item(out_dir, robot, res.qpos, params.fps, metrics, provenance, layout)
+
+
+def convergence_metrics(res: Any, robot: Any) -> dict[str, Any]:
+    """The metrics of docs/metrics.md "Convergence" from a ``solve.Result``."""
+    w = res.windows
+    return {
+        "converged": bool(res.converged),
+        "windows": len(w),
+        "window_frames": [[s.start, s.end] for s in w],
+        "window_status": [s.status for s in w],
+        "window_iterations": [s.iterations for s in w],
+        "window_retries": [list(s.attempts) for s in w],
+        "window_max_violation": [s.max_violation for s in w],
+        "solver_status": sorted({s.detail for s in w}),
+        "solver_iterations": sum(s.iterations for s in w),
+        "max_violation": res.max_violation,
+        "objective": res.objective,
+        **res.repair.metrics(tuple(robot.joint_names)),
+    }
+
+
+def unconverged_message(res: Any) -> str:
+    """One line: the first failing window's frames and status, the violated families."""
+    from stages.retarget.solver.constraints import FAMILIES
+
+    tol = {f.key: f.tolerance for f in FAMILIES}
+    bad = [s for s in res.windows if s.status != "converged"]
+    worst = {k: v for k, v in res.max_violation.items() if v > tol[k]}
+    where = (
+        f"window frames {bad[0].start}-{bad[0].end - 1} ended {bad[0].status} ({bad[0].detail})"
+        f" after retries {', '.join(bad[0].attempts) or 'none'}"
+        if bad
+        else "every window converged but the clip"
+    )
+    families = ", ".join(f"{k} {v:.3g} > {tol[k]:g}" for k, v in worst.items()) or "none violated"
+    more = f" ({len(bad) - 1} more windows)" if len(bad) > 1 else ""
+    return (
+        f"retargeting did not converge: {where}{more}; constraint families: {families};"
+        " set params.allow_unconverged: true to keep the result (marked unconverged)"
+    )

@@ -4,8 +4,11 @@
   velocity limits, contacts) and ``Window`` (the slice one window NLP solves);
 * ``warmstart.py``: the velocity-boxed per-frame IK every backend starts from;
 * ``windows.py``: the window loop (``solve``) and its split over forked processes;
+* ``constraints.py``: the constraint families and their violation measures, by which
+  every backend's result is judged;
 * backends, each solving one ``Window``: ``banded.py`` (augmented Lagrangian on the banded
-  Gauss-Newton system) and ``ipopt.py`` (CasADi + IPOPT).
+  Gauss-Newton system), ``fatrop.py`` (the same NLP as an optimal-control problem for
+  fatrop) and ``ipopt.py`` (CasADi + IPOPT).
 """
 
 from __future__ import annotations
@@ -17,11 +20,14 @@ from stages.retarget.solver.problem import Problem, Window, WindowInfo, WindowSt
 from stages.retarget.solver.windows import Backend, Windowing, solve
 
 #: Names of the backends (param ``solver`` of the retarget stage).
-BACKENDS: tuple[str, ...] = ("banded", "ipopt")
+BACKENDS: tuple[str, ...] = ("banded", "fatrop", "ipopt")
 
 
-def make_backend(name: str, fm: FrameModel, options: dict[str, Any] | None = None) -> Backend:
-    """The backend called ``name``; ``options`` are IPOPT options for ``ipopt``."""
+def make_backend(
+    name: str, fm: FrameModel, robot: Any, options: dict[str, Any] | None = None
+) -> Backend:
+    """The backend called ``name`` for the robot whose (compiled) frame model is ``fm``;
+    ``options`` are the solver's own options (IPOPT's ``ipopt.*``, fatrop's names)."""
     if name == "banded":
         from stages.retarget.solver.banded import Banded
 
@@ -30,6 +36,11 @@ def make_backend(name: str, fm: FrameModel, options: dict[str, Any] | None = Non
         from stages.retarget.solver.ipopt import Ipopt
 
         return Ipopt(fm, options)
+    if name == "fatrop":
+        from stages.retarget.frame_model import frame_model
+        from stages.retarget.solver.fatrop import Fatrop
+
+        return Fatrop(frame_model(robot), options)  # CasADi differentiates the SX model
     raise ValueError(f"solver {name!r}: use one of {', '.join(BACKENDS)}")
 
 

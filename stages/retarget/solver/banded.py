@@ -39,7 +39,7 @@ import scipy.linalg as sl
 
 from stages.retarget.compiled import evaluate_full
 from stages.retarget.frame_model import FrameModel
-from stages.retarget.solver.problem import Window, WindowInfo
+from stages.retarget.solver.problem import CONVERGED, MAX_ITER, STALLED, Window, WindowInfo
 
 
 class Options(NamedTuple):
@@ -96,6 +96,7 @@ class Info(NamedTuple):
     converged: bool
     seconds: float
     max_violation: dict[str, float]
+    stalled: bool = False  # the last iteration accepted no step
 
 
 class _Eval(NamedTuple):
@@ -448,7 +449,7 @@ def solve_window(
             o = o._replace(**{k: min(getattr(o, k) * 10.0, getattr(target, k)) for k in
                               ("rho_ground", "rho_stance", "rho_velocity", "rho_bounds")})  # fmt: skip
             tm = _terms(X, ev, pr, mu, o)
-    info = Info(it, n_fact, converged, time.perf_counter() - tic, tm.violation)
+    info = Info(it, n_fact, converged, time.perf_counter() - tic, tm.violation, not accepted)
     return X, mu, info
 
 
@@ -478,14 +479,16 @@ class Banded:
     name = "banded"
 
     def __init__(self, fm: FrameModel, options: Options | None = None) -> None:
-        self.fm, self.options = fm, options
+        self.fm, self.options = fm, options or Options()
 
     def solve(
-        self, win: Window, X0: np.ndarray, carry: Multipliers | None
+        self, win: Window, X0: np.ndarray, carry: Multipliers | None, effort: int = 1
     ) -> tuple[np.ndarray, Multipliers, WindowInfo]:
-        X, mu, info = solve_window(self.fm, X0, win, self.options, carry)
-        status = "converged" if info.converged else "max_iter"
-        return X, mu, WindowInfo(status, info.iterations, info.seconds)
+        """``effort`` multiplies the iteration limit (retries)."""
+        o = self.options._replace(max_iter=self.options.max_iter * effort)
+        X, mu, info = solve_window(self.fm, X0, win, o, carry)
+        status = CONVERGED if info.converged else STALLED if info.stalled else MAX_ITER
+        return X, mu, WindowInfo(status, info.iterations, info.seconds, status)
 
     def carry_over(self, mu: Multipliers, offset: int, w: int) -> Multipliers:
         """The multipliers of a window starting ``offset`` frames later, ``w`` frames long."""

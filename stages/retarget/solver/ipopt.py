@@ -21,7 +21,15 @@ import casadi as ca
 import numpy as np
 
 from stages.retarget.frame_model import FrameModel
-from stages.retarget.solver.problem import Window, WindowInfo
+from stages.retarget.solver.problem import (
+    CONVERGED,
+    FAILED,
+    MAX_ITER,
+    STALLED,
+    Window,
+    WindowInfo,
+    held_frames,
+)
 
 IPOPT_DEFAULTS: dict[str, Any] = {
     "ipopt.print_level": 0,
@@ -103,8 +111,7 @@ def build_window_solver(fm: FrameModel, n_frames: int, options: dict[str, Any]) 
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", g.numel())
     H = _blockdiag(fm.gn.map(w)(X, P)[2], nx) + ca.triu(ca.mtimes(D2.T, D2))
-    opts = dict(IPOPT_DEFAULTS)
-    opts.update(options)
+    opts = {**IPOPT_DEFAULTS, **options}
     opts["grad_f"] = ca.Function("grad_f", [x, p], [f, grad_f])
     opts["jac_g"] = ca.Function("jac_g", [x, p], [g, jac_g])
     opts["hess_lag"] = ca.Function("hess_gn", [x, p, lam_f, lam_g], [ca.triu(lam_f * H)])
@@ -112,31 +119,45 @@ def build_window_solver(fm: FrameModel, n_frames: int, options: dict[str, Any]) 
     return WindowSolver(solver, w, int(G.numel()), int(V.numel()), int(S.numel()))
 
 
+#: IPOPT return statuses by window outcome (anything else is ``failed``).
+IPOPT_STATUS: dict[str, str] = {
+    "Solve_Succeeded": CONVERGED,
+    "Solved_To_Acceptable_Level": CONVERGED,
+    "Maximum_Iterations_Exceeded": MAX_ITER,
+    "Maximum_CpuTime_Exceeded": MAX_ITER,
+    "Search_Direction_Becomes_Too_Small": STALLED,
+    "Restoration_Failed": STALLED,
+}
+
+
 class Ipopt:
-    """The IPOPT backend: one built NLP per window length, reused for every window."""
+    """The IPOPT backend: one built NLP per window length (and effort), reused."""
 
     name = "ipopt"
 
     def __init__(self, fm: FrameModel, options: dict[str, Any] | None = None) -> None:
-        self.fm, self.options = fm, dict(options or {})
-        self._solvers: dict[int, WindowSolver] = {}
+        self.fm, self.options = fm, {**IPOPT_DEFAULTS, **(options or {})}
+        self._solvers: dict[tuple[int, int], WindowSolver] = {}
+
+    def _solver(self, w: int, effort: int) -> WindowSolver:
+        if (w, effort) not in self._solvers:
+            opts = dict(self.options)
+            opts["ipopt.max_iter"] = int(opts["ipopt.max_iter"]) * effort
+            self._solvers[w, effort] = build_window_solver(self.fm, w, opts)
+        return self._solvers[w, effort]
 
     def solve(
-        self, win: Window, X0: np.ndarray, carry: None
+        self, win: Window, X0: np.ndarray, carry: None, effort: int = 1
     ) -> tuple[np.ndarray, None, WindowInfo]:
         """Solve one window from X0 (W, nx); held frames are fixed by equal bounds."""
-        fm, (w, nx) = self.fm, X0.shape
-        if w not in self._solvers:
-            self._solvers[w] = build_window_solver(fm, w, self.options)
-        ws = self._solvers[w]
-        lbx = np.repeat(win.lower[None, :], w, axis=0)
-        ubx = np.repeat(win.upper[None, :], w, axis=0)
-        held = np.zeros(w, bool)
-        held[: win.n_fixed] = True
-        held[w - win.n_fixed_tail :] = True
-        lbx[held] = ubx[held] = X0[held]
+        w, nx = X0.shape
+        ws = self._solver(w, effort)
+        held = held_frames(win, w)
+        lbx = np.where(held[:, None], X0, win.lower)
+        ubx = np.where(held[:, None], X0, win.upper)
+        free_pair = ~(held[:-1] & held[1:])  # the velocity between two held frames is given
+        vmax = np.where(free_pair[:, None], win.vmax, np.inf).ravel()
         fixed = np.repeat(win.stance, 2, axis=1).ravel()  # rows: lx, ly, rx, ry per pair
-        vmax = np.tile(win.vmax, w - 1)
         lbg = np.concatenate([np.tile(win.ground_lower_m, w), -vmax, np.where(fixed, 0.0, -np.inf)])
         ubg = np.concatenate([np.full(ws.n_ground, np.inf), vmax, np.where(fixed, 0.0, np.inf)])
         tic = time.perf_counter()
@@ -145,11 +166,9 @@ class Ipopt:
         seconds = time.perf_counter() - tic
         st = ws.solver.stats()
         X = np.asarray(sol["x"]).reshape(w, nx)
-        return (
-            X,
-            None,
-            WindowInfo(str(st.get("return_status")), int(st.get("iter_count", 0)), seconds),
-        )
+        detail = str(st.get("return_status"))
+        status = IPOPT_STATUS.get(detail, FAILED)
+        return X, None, WindowInfo(status, int(st.get("iter_count", 0)), seconds, detail)
 
     def carry_over(self, carry: None, offset: int, w: int) -> None:
         return None

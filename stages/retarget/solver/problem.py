@@ -31,6 +31,14 @@ class Window(NamedTuple):
     n_fixed_tail: int = 0  # trailing frames held too (seams between parallel segments)
 
 
+def held_frames(win: Window, w: int) -> np.ndarray:
+    """(W,) bool: the frames a backend must leave at their start values."""
+    held = np.zeros(w, bool)
+    held[: win.n_fixed] = True
+    held[w - win.n_fixed_tail :] = True
+    return held
+
+
 class Problem(NamedTuple):
     """The whole-trajectory problem of one clip (T frames)."""
 
@@ -59,12 +67,23 @@ class Problem(NamedTuple):
                              contact=self.contact[start:end])  # fmt: skip
 
 
+#: Window outcomes, whichever backend ran.
+CONVERGED, MAX_ITER, STALLED, FAILED = "converged", "max_iter", "stalled", "failed"
+
+
 class WindowInfo(NamedTuple):
-    """What a backend did on one window."""
+    """What a backend did on one window.
+
+    ``status``: ``converged`` (the backend's own test passed), ``max_iter`` (iteration
+    limit reached while still making progress), ``stalled`` (no step was accepted: the
+    method is stuck, more iterations will not help) or ``failed`` (the backend gave up,
+    e.g. IPOPT's restoration failed); ``detail`` is the backend's own word for it.
+    """
 
     status: str
     iterations: int
     seconds: float
+    detail: str = ""
 
 
 class WindowStats(NamedTuple):
@@ -72,6 +91,18 @@ class WindowStats(NamedTuple):
 
     start: int
     end: int
-    status: str
-    iterations: int
+    status: str  # converged | max_iter | stalled | failed | violated (constraints.py)
+    iterations: int  # over every attempt
     seconds: float
+    attempts: tuple[str, ...] = ()  # the retries taken (windows.RETRIES), in order
+    max_violation: dict[str, float] = {}  # per family, on the window's free frames
+    detail: str = ""  # the backend's own status of the last attempt
+
+
+def objective(fm: FrameModel, X: np.ndarray, win: Window) -> float:
+    """The NLP's cost of X (W, nx): tracking residuals plus accelerations."""
+    from stages.retarget.compiled import evaluate_full
+
+    r = evaluate_full(fm, X, win.P)[0][:, :, 0]
+    A = win.s_acc * (X[:-2] - 2.0 * X[1:-1] + X[2:])
+    return float(0.5 * np.sum(r * r) + 0.5 * np.sum(A * A))

@@ -9,6 +9,15 @@ window has seen yet get the warm start (``warmstart.py``), continuing from the l
 solved frame; the backend's state of the overlapping frames (the banded solver's
 multipliers) is carried into the next window.
 
+A window whose result does not converge (by the backend's own test and by every
+constraint family's violation measure, ``constraints.py``) is retried, in this order:
+``more_iterations`` (the same solve continued with 4x the iteration limit; skipped after
+a stall, where more iterations do not help), ``reinitialised`` (a fresh warm start of its
+free frames, one frame per chunk with twice the IK iterations, then 4x the iterations),
+``smaller_window`` (its free frames solved in windows of half the length, each with the
+first two retries). The attempt that converged, or else the least violating one, is kept,
+and ``WindowStats`` records every attempt taken.
+
 ``workers`` > 1 cuts the clip into segments solved in forked processes (windows depend on
 their predecessor, segments do not), then re-solves a seam window around every cut from
 the stitched result with ``context`` frames held at both ends, so every hard constraint
@@ -21,11 +30,27 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-from stages.retarget.solver.problem import Problem, Window, WindowInfo, WindowStats
+from stages.retarget.solver.constraints import FAMILIES, violated, violations
+from stages.retarget.solver.problem import (
+    CONVERGED,
+    STALLED,
+    Problem,
+    Window,
+    WindowInfo,
+    WindowStats,
+)
 from stages.retarget.solver.warmstart import DEFAULT_WARM_START, WarmStart, warm_start
 
 #: Shortest segment a worker gets (frames): below this the seams cost more than they save.
 MIN_SEGMENT = 90
+#: The retries of a window that did not converge, in order.
+RETRIES: tuple[str, ...] = ("more_iterations", "reinitialised", "smaller_window")
+#: Iteration limit of a retry, times the backend's own.
+RETRY_EFFORT = 4
+#: A window is split for the ``smaller_window`` retry only if its halves are this long.
+MIN_RETRY_WINDOW = 30
+#: Status of a window the backend called converged whose constraints still do not hold.
+VIOLATED = "violated"
 
 
 class Backend(Protocol):
@@ -33,8 +58,11 @@ class Backend(Protocol):
 
     name: str
 
-    def solve(self, win: Window, X0: np.ndarray, carry: Any) -> tuple[np.ndarray, Any, WindowInfo]:
-        """Solve ``win`` from X0 (W, nx) (held frames unchanged); return (X, state, info)."""
+    def solve(
+        self, win: Window, X0: np.ndarray, carry: Any, effort: int = 1
+    ) -> tuple[np.ndarray, Any, WindowInfo]:
+        """Solve ``win`` from X0 (W, nx) (held frames unchanged) with ``effort`` x the
+        iteration limit; return (X, state, info)."""
         ...
 
     def carry_over(self, state: Any, offset: int, w: int) -> Any:
@@ -83,14 +111,103 @@ def _solve_sequential(
             if state is not None
             else None
         )
-        X, state, info = backend.solve(
-            pr.window(start, end, committed - start), x_out[start:end], carry
-        )
-        x_out[start:end] = X
-        stats.append(WindowStats(start, end, *info))
+        state, st = solve_window(pr, backend, x_out, start, end, committed - start, 0, carry, warm)
+        stats.append(st)
         prev_start, solved_to = start, end
         committed = end if end == t_total else end - (wd.overlap - context)
     return x_out, stats
+
+
+class _Attempt(NamedTuple):
+    X: np.ndarray
+    state: Any
+    info: WindowInfo
+    violation: dict[str, float]
+    status: str
+
+    @property
+    def badness(self) -> tuple[bool, float]:
+        """Sort key: converged first, then the smallest violation relative to tolerance."""
+        rel = max(self.violation[f.key] / f.tolerance for f in FAMILIES)
+        return (self.status != CONVERGED, rel)
+
+
+def _attempt(
+    pr: Problem, backend: Backend, win: Window, X0: np.ndarray, carry: Any, effort: int
+) -> _Attempt:
+    X, state, info = backend.solve(win, X0, carry, effort)
+    v = violations(pr.fm, X, win)
+    status = info.status
+    if status == CONVERGED and violated(v):
+        status = VIOLATED
+    return _Attempt(X, state, info, v, status)
+
+
+def solve_window(
+    pr: Problem,
+    backend: Backend,
+    x_out: np.ndarray,
+    start: int,
+    end: int,
+    n_fixed: int,
+    n_fixed_tail: int,
+    carry: Any,
+    warm: WarmStart,
+    split: bool = True,
+) -> tuple[Any, WindowStats]:
+    """Solve frames [start, end) of ``x_out`` in place (its values there are the start),
+    with the retries of ``RETRIES``; returns the backend state for the next window."""
+    win = pr.window(start, end, n_fixed, n_fixed_tail)
+    X0 = x_out[start:end].copy()
+    tried = [_attempt(pr, backend, win, X0, carry, 1)]
+    names: list[str] = []
+    if tried[-1].status != CONVERGED and tried[-1].status != STALLED:
+        names.append(RETRIES[0])
+        tried.append(_attempt(pr, backend, win, tried[-1].X, tried[-1].state, RETRY_EFFORT))
+    if tried[-1].status != CONVERGED:
+        names.append(RETRIES[1])
+        fresh = x_out.copy()
+        fresh[start:end] = X0
+        again = warm._replace(chunk=1, iterations=2 * warm.iterations)
+        warm_start(pr, fresh, start + max(n_fixed, 1), end - n_fixed_tail, again)
+        tried.append(_attempt(pr, backend, win, fresh[start:end], None, RETRY_EFFORT))
+    best = min(tried, key=lambda a: a.badness)
+    state = best.state
+    x_out[start:end] = best.X
+    iterations = sum(a.info.iterations for a in tried)
+    seconds = sum(a.info.seconds for a in tried)
+    status, viol, detail = best.status, best.violation, best.info.detail
+    free = end - start - n_fixed - n_fixed_tail
+    if status != CONVERGED and split and free >= 2 * MIN_RETRY_WINDOW:
+        names.append(RETRIES[2])
+        x_out[start:end] = X0
+        parts = _solve_halves(pr, backend, x_out, start, end, n_fixed, n_fixed_tail, warm)
+        iterations += sum(p.iterations for p in parts)
+        seconds += sum(p.seconds for p in parts)
+        worst = max(parts, key=lambda p: p.status != CONVERGED)
+        status, detail, state = worst.status, worst.detail, None
+        viol = {k: max(p.max_violation[k] for p in parts) for k in viol}
+    return state, WindowStats(start, end, status, iterations, seconds, tuple(names), viol, detail)
+
+
+def _solve_halves(
+    pr: Problem,
+    backend: Backend,
+    x_out: np.ndarray,
+    start: int,
+    end: int,
+    n_fixed: int,
+    n_fixed_tail: int,
+    warm: WarmStart,
+) -> list[WindowStats]:
+    """Frames [start, end) as two windows: the first holds the leading frames, the second
+    the first one's last frames (continuity) and the trailing ones."""
+    mid = start + n_fixed + (end - start - n_fixed - n_fixed_tail) // 2
+    context = max(n_fixed, 1)
+    _, a = solve_window(pr, backend, x_out, start, mid, n_fixed, 0, None, warm, split=False)
+    b0 = mid - context
+    _, b = solve_window(pr, backend, x_out, b0, end, context, n_fixed_tail, None, warm, split=False)
+    return [a, b]
 
 
 def segments(t_total: int, workers: int, pad: int) -> list[tuple[int, int, int, int]]:
@@ -167,7 +284,5 @@ def _solve_parallel(
     k = max(1, min(wd.context, wd.overlap))
     for _, _, cut, _ in segs[1:]:  # seams: re-solve around each cut, both ends held
         s0, s1 = max(cut - wd.overlap, 0), min(cut + wd.overlap, t_total)
-        X, _, info = backend.solve(pr.window(s0, s1, k, k), x[s0:s1], None)
-        x[s0:s1] = X
-        stats.append(WindowStats(s0, s1, *info))
+        stats.append(solve_window(pr, backend, x, s0, s1, k, k, None, warm)[1])
     return x, stats

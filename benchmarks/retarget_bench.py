@@ -1,12 +1,22 @@
 """Retargeting benchmark: whole-trajectory NLP vs per-frame mink IK and CCD IK, both robots,
-shipped clips; plus the official loong_retarget Qinglong CSVs scored by the same metrics.
+shipped clips and the stress set; the three NLP solvers side by side; the official
+loong_retarget Qinglong CSVs scored by the same metrics.
 
-Same mapping, targets and contacts for both methods, scored by the same metrics
-(docs/metrics.md). Prints one table and writes JSON.
+Same mapping, targets and contacts for every method, scored by the same metrics
+(docs/metrics.md). Sections (``--sections``, all by default):
 
-    python benchmarks/retarget_bench.py                       # every shipped clip, both robots
-    python benchmarks/retarget_bench.py --max-seconds 5 --robots unitree_g1 --json out.json
-    python benchmarks/retarget_bench.py --official-only     # only the loong_retarget section
+* ``shipped``: every shipped clip, NLP (default solver) vs mink vs CCD;
+* ``stress``: every clip of the stress set (``benchmarks/stress_set.py``), NLP vs mink,
+  with the NLP's convergence, constraint violations and repairs;
+* ``solvers``: banded, fatrop and IPOPT on the same NLP and warm start, every shipped and
+  stress clip cut to its first ``--compare-seconds`` s: output frames/s (solve only and
+  total with the solver builds), final objective, largest violation, iterations,
+  convergence;
+* ``official``: the loong_retarget CSVs.
+
+    python benchmarks/retarget_bench.py                       # everything, both robots
+    python benchmarks/retarget_bench.py --sections shipped --max-seconds 5 --robots unitree_g1
+    python benchmarks/retarget_bench.py --sections official   # only the loong_retarget section
 
 Times are single-process wall clock on a shared machine; fps = output frames (30 fps) per
 second of mapping + warm start + solve (NLP) or mapping + IK loop (mink). Compiled
@@ -60,7 +70,20 @@ def load_clip(name: str, max_seconds: float | None):
     return m
 
 
-def run(robot_name: str, clip: str, motion) -> list[dict]:
+def nlp_row(res, robot, clip: str) -> dict:
+    """Metrics of an NLP result, with its convergence (as the retarget stage writes them)."""
+    from stages.retarget.metrics import trajectory_metrics
+    from stages.retarget.stage import convergence_metrics
+
+    n = res.qpos.shape[0]
+    row = trajectory_metrics(robot, res.qpos, 30.0, res.targets.positions_m, res.contact)
+    row.update(convergence_metrics(res, robot), method="nlp", robot=robot.name, clip=clip,
+               fps_solved=n / res.seconds["total"], fps_cpu=n / res.seconds["cpu"],
+               seconds=res.seconds)  # fmt: skip
+    return row
+
+
+def run(robot_name: str, clip: str, motion, stress: bool = False) -> list[dict]:
     from stages.retarget.metrics import trajectory_metrics
     from stages.retarget.mink_ik import retarget_mink
     from stages.retarget.solve import base_reference, retarget_nlp
@@ -69,10 +92,7 @@ def run(robot_name: str, clip: str, motion) -> list[dict]:
     robot = load_robot(robot_name)
     res = retarget_nlp(motion, robot, 30.0)
     n = res.qpos.shape[0]
-    nlp = trajectory_metrics(robot, res.qpos, 30.0, res.targets.positions_m, res.contact)
-    nlp.update(method="nlp", fps_solved=n / res.seconds["total"], seconds=res.seconds,
-               ipopt_iterations=sum(w.iterations for w in res.windows),
-               ipopt_status=sorted({w.status for w in res.windows}))  # fmt: skip
+    nlp = nlp_row(res, robot, clip)
     q_ref, base = base_reference(robot, res.targets)
     lim = robot.limits
     margin = 0.1 * (lim.upper_rad - lim.lower_rad)
@@ -88,8 +108,13 @@ def run(robot_name: str, clip: str, motion) -> list[dict]:
     mink.update(
         method="mink",
         fps_solved=n / (mk.seconds + res.seconds["map"]),
+        fps_cpu=n / (mk.cpu_seconds + res.seconds["map"]),
         seconds={"total": mk.seconds},
     )
+    if stress:
+        for row in (nlp, mink):
+            row.update(robot=robot_name, clip=clip)
+        return [nlp, mink]
     # CCD baseline (seed 5.2): same targets, base = the mapped root, same start pose
     from stages.retarget.ccd import retarget_ccd
 
@@ -200,6 +225,70 @@ def official_rows() -> list[dict]:
     return rows
 
 
+SOLVERS = ("banded", "fatrop", "ipopt")
+
+
+def solver_rows(robot_name: str, clip: str, motion) -> list[dict]:
+    """banded, fatrop and IPOPT on the same NLP and warm start (``retarget_nlp``)."""
+    from stages.retarget.solve import retarget_nlp
+    from stages.retarget.solver.constraints import FAMILIES
+    from stages.robot import load_robot
+
+    robot = load_robot(robot_name)
+    rows = []
+    for solver in SOLVERS:
+        res = retarget_nlp(motion, robot, 30.0, solver=solver)
+        n = res.qpos.shape[0]
+        solve_s = sum(w.seconds for w in res.windows)
+        rows.append({
+            "section": "solvers", "clip": clip, "robot": robot_name, "solver": solver,
+            "frames": n, "fps_solve": n / solve_s, "fps_total": n / res.seconds["total"],
+            "fps_cpu": n / res.seconds["cpu"], "objective": res.objective,
+            "max_violation": res.max_violation,
+            "max_violation_rel": max(res.max_violation[f.key] / f.tolerance for f in FAMILIES),
+            "iterations": sum(w.iterations for w in res.windows), "converged": res.converged,
+            "window_status": [w.status for w in res.windows],
+            "retries": [list(w.attempts) for w in res.windows if w.attempts],
+        })  # fmt: skip
+    best = min(r["objective"] for r in rows)
+    for r in rows:
+        r["objective_rel"] = r["objective"] / best - 1.0
+    return rows
+
+
+def print_solver_table(rows: list[dict]) -> None:
+    head = ["clip", "robot", "solver", "frames", "fps solve", "fps total", "objective",
+            "obj. vs best", "max viol. / tol", "iterations", "converged"]  # fmt: skip
+    print("\n| " + " | ".join(head) + " |\n|" + "---|" * len(head))
+    for r in rows:
+        print(f"| {r['clip']} | {r['robot']} | {r['solver']} | {r['frames']} | {r['fps_solve']:.0f} |"
+              f" {r['fps_total']:.0f} | {r['objective']:.5g} | {100 * r['objective_rel']:+.2f} % |"
+              f" {r['max_violation_rel']:.2f} | {r['iterations']} | {r['converged']} |")  # fmt: skip
+    print("\nper solver: median fps solve, median objective vs best, clips converged")
+    for s in SOLVERS:
+        mine = [r for r in rows if r["solver"] == s]
+        if mine:
+            print(f"  {s:7s} {np.median([r['fps_solve'] for r in mine]):8.1f} fps"
+                  f"  {100 * np.median([r['objective_rel'] for r in mine]):+.3f} %"
+                  f"  {sum(r['converged'] for r in mine)}/{len(mine)} converged")  # fmt: skip
+
+
+def print_stress_table(rows: list[dict]) -> None:
+    head = ["clip", "robot", "frames", "nlp fps", "nlp cpu fps", "mink fps", "mink cpu fps",
+            "converged", "windows", "retries", "kp err nlp / mink cm", "pen % nlp / mink",
+            "vel. viol. nlp / mink", "limit viol.", "slide max cm", "post lift mm"]  # fmt: skip
+    print("\n| " + " | ".join(head) + " |\n|" + "---|" * len(head))
+    for i in range(0, len(rows), 2):
+        a, b = rows[i], rows[i + 1]
+        n_retry = sum(bool(x) for x in a["window_retries"])
+        print(f"| {a['clip']} | {a['robot']} | {a['frames']} | {a['fps_solved']:.0f} | {a['fps_cpu']:.0f} |"
+              f" {b['fps_solved']:.0f} | {b['fps_cpu']:.0f} | {a['converged']} | {a['windows']} | {n_retry} |"
+              f" {100 * a['keypoint_err_mean_m']:.1f} / {100 * b['keypoint_err_mean_m']:.1f} |"
+              f" {a['penetration_frames_pct']:.2f} / {b['penetration_frames_pct']:.2f} |"
+              f" {a['velocity_violations']} / {b['velocity_violations']} | {a['limit_violations']} |"
+              f" {100 * a['stance_slide_max_m']:.2f} | {1000 * a['post_lift_m']:.2f} |")  # fmt: skip
+
+
 def _start(robot) -> np.ndarray:
     from stages.retarget.baselines import start_joints
 
@@ -210,17 +299,29 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=["qinglong", "unitree_g1"])
     ap.add_argument("--clips", nargs="+", default=list(CLIPS))
+    ap.add_argument("--sections", nargs="+", default=["shipped", "stress", "solvers", "official"],
+                    choices=["shipped", "stress", "solvers", "official"])  # fmt: skip
+    ap.add_argument("--stress-clips", nargs="+", default=None, help="a subset of the stress set")
     ap.add_argument(
         "--max-seconds", type=float, default=None, help="cut each clip to its first N s"
     )
+    ap.add_argument("--compare-seconds", type=float, default=5.0,
+                    help="section solvers: cut each clip to its first N s")  # fmt: skip
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "retarget_bench.json")
-    ap.add_argument("--no-official", action="store_true", help="skip the loong_retarget rows")
-    ap.add_argument("--official-only", action="store_true", help="only the loong_retarget rows")
     args = ap.parse_args()
     rows = []
     tic = time.perf_counter()
-    for clip in [] if args.official_only else args.clips:
-        motion = load_clip(clip, args.max_seconds)
+    shipped = {c: load_clip(c, args.max_seconds) for c in args.clips}
+    stress: dict = {}
+    if {"stress", "solvers"} & set(args.sections):
+        from benchmarks.stress_set import stress_set
+
+        stress = stress_set(load_clip)
+        if args.stress_clips:
+            stress = {k: v for k, v in stress.items() if k in args.stress_clips}
+        if args.max_seconds:
+            stress = {k: _cut(v, args.max_seconds) for k, v in stress.items()}
+    for clip, motion in shipped.items() if "shipped" in args.sections else []:
         for robot in args.robots:
             r = run(robot, clip, motion)
             rows += r
@@ -228,16 +329,37 @@ def main() -> None:
                 f"{x['method']}: {x['fps_solved']:.0f} fps err {x['keypoint_err_mean_m']*100:.1f} cm "
                 f"pen {x['penetration_frames_pct']:.1f}% slide {x['stance_slide_max_m']*100:.1f} cm "
                 f"vel {x['max_joint_speed_ratio']:.2f} jerk {x['jerk_mean']:.0f}" for x in r), flush=True)  # fmt: skip
-    if not args.no_official and "qinglong" in args.robots:
+    stress_rows = []
+    for clip, motion in stress.items() if "stress" in args.sections else []:
+        for robot in args.robots:
+            r = run(robot, clip, motion, stress=True)
+            for x in r:
+                x["section"] = "stress"
+            stress_rows += r
+            print(f"stress {clip:22s} {robot:11s} converged {r[0]['converged']} "
+                  f"{r[0]['fps_cpu']:.0f} cpu fps (mink {r[1]['fps_cpu']:.0f})", flush=True)  # fmt: skip
+    compare = []
+    if "solvers" in args.sections:
+        for clip, motion in {**shipped, **stress}.items():
+            cut = _cut(motion, args.compare_seconds)
+            for robot in args.robots:
+                r = solver_rows(robot, clip, cut)
+                compare += r
+                print(f"solvers {clip:22s} {robot:11s} " + "  ".join(
+                    f"{x['solver']}: {x['fps_solve']:.0f} fps obj {x['objective']:.5g} "
+                    f"viol/tol {x['max_violation_rel']:.2f} it {x['iterations']} conv {x['converged']}"
+                    for x in r), flush=True)  # fmt: skip
+    if "official" in args.sections and "qinglong" in args.robots:
         rows += official_rows()
-    head = ["clip", "robot", "method", *COLUMNS]
-    print("\n| " + " | ".join(head) + " |\n|" + "---|" * len(head))
-    for row in rows:
-        vals = [row["clip"], row["robot"], row["method"]] + [
-            f"{row[c]:.4g}" if isinstance(row.get(c), float) else str(row.get(c, "n/a")).replace("None", "n/a")
-            for c in COLUMNS
-        ]  # fmt: skip
-        print("| " + " | ".join(vals) + " |")
+    if rows:
+        head = ["clip", "robot", "method", *COLUMNS]
+        print("\n| " + " | ".join(head) + " |\n|" + "---|" * len(head))
+        for row in rows:
+            vals = [row["clip"], row["robot"], row["method"]] + [
+                f"{row[c]:.4g}" if isinstance(row.get(c), float) else str(row.get(c, "n/a")).replace("None", "n/a")
+                for c in COLUMNS
+            ]  # fmt: skip
+            print("| " + " | ".join(vals) + " |")
     official = [r for r in rows if "official_rows" in r]
     if official:
         print("\nloong_retarget official (Qinglong): per-frame floor penetration, fastest joint")
@@ -247,9 +369,20 @@ def main() -> None:
                   f"{r['penetration_median_m']*100:.1f}/{r['penetration_max_m']*100:.1f} cm  deepest"
                   f" {r['deepest_bodies']}  speed {r['max_joint_speed_ratio']:.2f}x limit"
                   f" ({r['max_joint_speed_joint']})")  # fmt: skip
-    args.json.write_text(json.dumps({"rows": rows, "seconds": time.perf_counter() - tic,
-                                     "max_seconds": args.max_seconds}, indent=1, default=str))  # fmt: skip
+    if stress_rows:
+        print_stress_table(stress_rows)
+    if compare:
+        print_solver_table(compare)
+    args.json.write_text(json.dumps({"rows": rows, "stress": stress_rows, "solvers": compare,
+                                     "seconds": time.perf_counter() - tic,
+                                     "max_seconds": args.max_seconds,
+                                     "compare_seconds": args.compare_seconds}, indent=1, default=str))  # fmt: skip
     print(f"\nwrote {args.json}")
+
+
+def _cut(m, seconds: float):  # noqa: ANN001, ANN202
+    n = int(seconds * m.fps) + 1
+    return m.replace(root_pos=m.root_pos[:n], rotations=m.rotations[:n])
 
 
 if __name__ == "__main__":

@@ -8,7 +8,16 @@ keys:
   trajectory_fps: frames/s
   fps_solved: frames/s
   windows: count
-  ipopt_iterations: count
+  solver_iterations: count
+  window_iterations: count
+  window_frames: frames
+  window_status: ""
+  window_retries: ""
+  solver_status: ""
+  velocity_ratio: × bound
+  post_lift_frames: frames
+  post_clip_values: count
+  objective: ""
   limit_violations: count
   velocity_violations: count
   stance_phases: count

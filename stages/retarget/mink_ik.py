@@ -20,7 +20,8 @@ from stages.retarget.mapping import ORIENTED, Targets
 
 class MinkResult(NamedTuple):
     qpos: np.ndarray  # (T, 7 + n), config joint order
-    seconds: float
+    seconds: float  # wall time of the IK loop
+    cpu_seconds: float = 0.0  # this process's CPU time of the IK loop
 
 
 def keypoint_model(robot: Any) -> Any:
@@ -77,7 +78,7 @@ def retarget_mink(
     cfg.update(q)
     dt = 1.0 / targets.fps
     out = np.empty((targets.positions_m.shape[0], 7 + robot.n_joints))
-    tic = time.perf_counter()
+    tic, cpu = time.perf_counter(), time.process_time()
     for t in range(out.shape[0]):
         for k, task in tasks.items():
             R = targets.rotations[t, ORIENTED.index(k)] if k in ORIENTED else np.eye(3)
@@ -90,4 +91,4 @@ def retarget_mink(
             cfg.integrate_inplace(v, dt)
         out[t, :7] = cfg.q[free : free + 7]
         out[t, 7:] = cfg.q[mj_idx]
-    return MinkResult(out, time.perf_counter() - tic)
+    return MinkResult(out, time.perf_counter() - tic, time.process_time() - cpu)

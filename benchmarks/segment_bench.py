@@ -48,7 +48,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     from stages.features.compute import compute_features
-    from stages.features.write import FeatureMatrix
+    from stages.feature_matrix import FeatureMatrix
     from stages.segment.params import SegmentParams
     from stages.segment.run import segment_matrix
 

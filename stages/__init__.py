@@ -14,7 +14,7 @@ BUILTIN: dict[str, str] = {
     "features": "stages.features.stage:FeaturesStage",
     "segment": "stages.segment.stage:SegmentStage",
     "score_segments": "stages.score.stage:ScoreSegmentsStage",
-    "segment_sweep": "stages.score.sweep:SegmentSweepStage",
+    "segment_sweep": "stages.segment.sweep:SegmentSweepStage",
     "retarget": "stages.retarget.stage:RetargetStage",
     "retarget_mink": "stages.retarget.baselines:RetargetMinkStage",
     "retarget_ccd": "stages.retarget.baselines:RetargetCcdStage",

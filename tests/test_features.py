@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 
 from runner.stage import Inputs
+from stages.feature_matrix import load_feature_matrix
 from stages.features import gait
-from stages.features.body import smoothed_derivatives
 from stages.features.compute import compute_features
 from stages.features.mass_tables import MASS_TABLES, table_weights
 from stages.features.stage import FeaturesStage
 from stages.features.vector import column_names
-from stages.features.write import load_feature_matrix
 from stages.motion import Motion, quat, save_motion
+from stages.motion.body import smoothed_derivatives
 
 # A CMU-ASF-named humanoid in metres, Z up, X forward, Y left; rest pose = T-pose.
 JOINTS = [

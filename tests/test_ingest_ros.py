@@ -10,9 +10,9 @@ from runner.stage import Inputs
 from stages.ingest.bvh_motion import read_bvh
 from stages.ingest.resample import find_gaps, resample_samples, snap_to_samples, trim
 from stages.ingest.ros import read_ros
-from stages.ingest.ros_writer import write_joint_states, write_mcap, write_rosbag2
 from stages.ingest.stage import IngestStage
 from stages.motion import quat
+from stages.rosio.motion import write_joint_states, write_mcap, write_rosbag2
 from stages.trajectory import load_trajectory
 
 DATA = Path(__file__).resolve().parents[1] / "datasets"

@@ -62,21 +62,10 @@ def _slice(m: Motion, start: int, n: int) -> Motion:
 
 
 def test_profiles_detected_from_joint_names(motions: dict[str, Motion]) -> None:
-    from stages.retarget.profiles import detect_profile
+    from stages.motion.skeleton import RETARGET_ROLES, map_skeleton
 
     for name, m in motions.items():
-        assert detect_profile(m.joint_names).name == PROFILE_OF[name]
-
-
-def test_unknown_skeleton_lists_joints_and_fix() -> None:
-    from stages.retarget.profiles import SkeletonProfileError, detect_profile
-
-    with pytest.raises(SkeletonProfileError) as err:
-        detect_profile(("pelvis_j", "spine_j", "skull_j"))
-    msg = str(err.value)
-    assert "pelvis_j, spine_j, skull_j" in msg and "params skeleton" in msg and "PROFILES" in msg
-    with pytest.raises(SkeletonProfileError, match="missing roles"):
-        detect_profile(("a", "b"), {"head": "a"})
+        assert map_skeleton(m.joint_names, required=RETARGET_ROLES).family == PROFILE_OF[name]
 
 
 def test_mapped_segments_have_robot_lengths(motions: dict[str, Motion], robots: dict) -> None:

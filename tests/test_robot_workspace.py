@@ -9,7 +9,7 @@ import pytest
 
 from runner.stage import Inputs
 from stages.robot import load_robot
-from stages.robot.kinematics import kinematics
+from stages.robot.kinematics import kinematics, moving_joints
 from stages.robot.stage import WorkspaceStage
 from stages.robot.workspace import joint_grid, limb_points
 
@@ -27,7 +27,7 @@ def test_limb_points_match_pinocchio(name):
     rng = np.random.default_rng(6)
     lim = robot.limits
     for base, end in (("left_shoulder", "left_hand"), ("right_hip", "right_foot")):
-        joints = robot.moving_joints(base, end)
+        joints = moving_joints(robot, base, end)
         grids = {
             j: rng.uniform(
                 lim.lower_rad[robot.joint_index(j)], lim.upper_rad[robot.joint_index(j)], size=2
@@ -48,7 +48,7 @@ def test_limb_points_match_pinocchio(name):
 
 def test_moving_joints_skip_the_wrist():
     robot = load_robot("qinglong")
-    assert robot.moving_joints("left_shoulder", "left_hand") == (
+    assert moving_joints(robot, "left_shoulder", "left_hand") == (
         "J_arm_l_01",
         "J_arm_l_02",
         "J_arm_l_03",

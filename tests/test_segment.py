@@ -10,9 +10,8 @@ import pytest
 
 from runner.errors import StageError
 from runner.stage import Inputs
-from stages.features.write import FeatureMatrix
-from stages.score.labels import read_labels, source_frame_of_first, true_cuts_s
-from stages.score.match import match_cuts
+from stages.feature_matrix import FeatureMatrix
+from stages.labels import match_cuts, read_labels, source_frame_of_first, true_cuts_s
 from stages.segment.barbic import PeakTracker, merge_cuts, segment_both, segment_ppca
 from stages.segment.params import SegmentParams
 from stages.segment.ppca import RunningStats, ppca_precision, window_mahalanobis
@@ -227,7 +226,7 @@ def test_cmu_recordings_precision_recall_beat_quaternion_baseline(cmu_features, 
 
 
 def test_sweep_writes_the_seed_table3(cmu_features, tmp_path: Path):
-    from stages.score.sweep import SegmentSweepStage
+    from stages.segment.sweep import SegmentSweepStage
 
     p = SegmentSweepStage.Params(
         labels=str(CMU / "labels.csv"), R_values=[2.0], tau_values=[0.9], T_values=[240],

@@ -51,7 +51,7 @@ def test_joint_state_bag_ingest_validate_equals_the_source_trajectory(tmp_path):
     sensor_msgs/JointState MCAP -> ingest -> validate. The recording has no base pose
     (``base_known: false``): validate stands the robot on the floor, where the keyframe
     stage put it, so both simulations must agree."""
-    from stages.ingest.ros_writer import write_joint_states
+    from stages.rosio.motion import write_joint_states
 
     common = "mode: free, plots: false, stiffness_floor: 8, duration_s: 2.5"
     runner_run(

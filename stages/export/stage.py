@@ -88,8 +88,8 @@ class ExportMotionMcapStage(Stage):
     libraries = ("numpy", "mcap", "rosbags")
 
     def run(self, inputs: Inputs, params: MotionMcapParams, out_dir: Path) -> None:
-        from stages.ingest.ros_writer import write_mcap
         from stages.motion import MOTION_FILE, load_motion
+        from stages.rosio.motion import write_mcap
 
         if not (inputs.path / MOTION_FILE).is_file():
             raise StageError(

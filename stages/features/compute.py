@@ -7,11 +7,12 @@ from typing import NamedTuple
 import numpy as np
 
 from stages.features import gait
-from stages.features.body import body_geometry, smoothed_derivatives
 from stages.features.mass_tables import centre_of_mass
-from stages.features.skeleton_map import SkeletonMap, map_skeleton
 from stages.features.vector import column_names, joint_rotations
 from stages.motion import Motion, quat
+from stages.motion.body import body_geometry, smoothed_derivatives
+from stages.motion.contacts import foot_contacts
+from stages.motion.skeleton import SkeletonMap, map_skeleton
 
 
 class Features(NamedTuple):
@@ -35,7 +36,7 @@ def compute_features(
     mass_table: str = "de_leva_1996",
     smooth_window_s: float = 0.15,
     gait_params: gait.GaitParams = gait.GaitParams(),  # noqa: B008 (immutable NamedTuple)
-    joint_map: dict[str, str] | None = None,
+    skeleton: dict[str, str] | None = None,
     positions: np.ndarray | None = None,
 ) -> Features:
     """All features of ``motion``.
@@ -43,16 +44,16 @@ def compute_features(
     Args:
         mass_table: key of :data:`stages.features.mass_tables.MASS_TABLES`.
         smooth_window_s: Savitzky-Golay window of the COM derivatives, s.
-        joint_map: landmark -> joint name overrides for unknown skeletons.
+        skeleton: role -> joint name overrides (:mod:`stages.motion.skeleton`).
         positions: (T, J, 3) world joint positions when already known (saves one FK).
     """
-    smap = map_skeleton(motion.joint_names, joint_map)
+    smap = map_skeleton(motion.joint_names, skeleton)
     world = motion.world()
     pos = world.positions if positions is None else positions
     body = body_geometry(motion, smap, pos)
     com = centre_of_mass(body.points, body.spine, mass_table)
     vel, acc = smoothed_derivatives(com, motion.fps, smooth_window_s)
-    contacts = gait.foot_contacts(body, motion.fps, gait_params)
+    contacts = foot_contacts(body, motion.fps, gait_params.contact)
     state = gait.support_state(contacts)
     foot = gait.support_point(body, state)
     r, theta = gait.pendulum(com, foot, body.forward)

@@ -1,11 +1,7 @@
 """Foot support, gait cycles and the inverted-pendulum balance features (seed 3.3).
 
-Support state per frame (seed 3.3.2): 0 double support, 1 left only, 2 right only, 3 none.
-A foot supports when its ankle *or* its toe is both near the clip's floor and slow: the
-toe alone carries the body at toe-off, the ankle alone at heel strike. "Near the floor" is
-relative to the clip: each joint's floor level is a low percentile of its own height over
-the clip (the ankle sits ~8 cm above the ground, the toe ~3 cm, and mocap floors are not
-at z = 0), so no absolute height is assumed.
+Support state per frame (seed 3.3.2): 0 double support, 1 left only, 2 right only, 3 none,
+from the foot contacts of :mod:`stages.motion.contacts`.
 
 A gait cycle of one foot runs from a touch-down of that foot to its next touch-down, and
 the other foot must touch down once inside it, away from both ends (feet alternate).
@@ -20,7 +16,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from stages.features.body import Body, odd_window
+from stages.motion.body import Body, odd_window
+from stages.motion.contacts import ContactParams
 
 DOUBLE, LEFT, RIGHT, NONE = 0, 1, 2, 3
 
@@ -40,6 +37,14 @@ class GaitParams(NamedTuple):
     alternation_phase: float = 0.2
     window_s: float = 1.0  # the per-frame gait features look at one nominal gait cycle
 
+    @property
+    def contact(self) -> ContactParams:
+        """The foot-contact part (:func:`stages.motion.contacts.foot_contacts`)."""
+        return ContactParams(
+            self.contact_height_m, self.contact_speed_mps, self.floor_percentile,
+            self.min_contact_s,
+        )  # fmt: skip
+
 
 class GaitCycle(NamedTuple):
     """One detected cycle of one foot (frames 0-based, inclusive)."""
@@ -51,33 +56,6 @@ class GaitCycle(NamedTuple):
     stride_length_m: float
     step_height_m: float
     duty_cycle: float
-
-
-def _clean(mask: np.ndarray, n: int) -> np.ndarray:
-    """Remove on/off runs shorter than ``n`` frames (closing then opening)."""
-    from scipy.ndimage import binary_closing, binary_opening
-
-    if n <= 1:
-        return mask
-    st = np.ones(n, dtype=bool)
-    m = binary_closing(np.pad(mask, n, mode="edge"), st)
-    m = binary_opening(m, st)
-    return m[n:-n]
-
-
-def foot_contacts(body: Body, fps: float, p: GaitParams) -> dict[str, np.ndarray]:
-    """Boolean (T,) contact of each foot ("l", "r")."""
-    out = {}
-    for s in ("l", "r"):
-        on = np.zeros(len(body.forward), dtype=bool)
-        for joint in (f"{s}_ankle", f"{s}_toe"):
-            x = body.points[joint]
-            floor = np.percentile(x[:, 2], p.floor_percentile)
-            v = np.gradient(x[:, :2], 1.0 / fps, axis=0)
-            speed = np.linalg.norm(v, axis=1)
-            on |= (x[:, 2] < floor + p.contact_height_m) & (speed < p.contact_speed_mps)
-        out[s] = _clean(on, int(round(p.min_contact_s * fps)))
-    return out
 
 
 def support_state(contacts: dict[str, np.ndarray]) -> np.ndarray:

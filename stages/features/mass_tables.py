@@ -1,8 +1,8 @@
 """Body-segment mass tables and the whole-body centre of mass (COM).
 
 A table lists segments as (name, proximal point, distal point, mass %, COM position as a
-fraction of the way from proximal to distal). Points are skeleton landmarks
-(:mod:`stages.features.skeleton_map`) or points derived from them (``midhip``, ``head_end``,
+fraction of the way from proximal to distal). Points are skeleton roles
+(:mod:`stages.motion.skeleton`) or points derived from them (``midhip``, ``head_end``,
 ``l_hand_end`` ...). Trunk segments lie on the spine polyline (mid-hip -> spine -> chest ->
 neck) and give their COM as an arc-length fraction measured from the neck, so a bent
 spine (toe touch, squat) moves the trunk COM with it.

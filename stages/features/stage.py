@@ -12,13 +12,15 @@ Input: an ingest stage (its output directory holds ``motion.npz``). Outputs:
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
+from typing import Any
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from runner.errors import StageError
 from runner.stage import Inputs, Params, Stage
-from stages.features.write import FEATURES_FILE
+from stages.feature_matrix import FEATURES_FILE
 
 
 class FeaturesParams(Params):
@@ -32,8 +34,25 @@ class FeaturesParams(Params):
     # a gait cycle needs the other foot to land inside (phase, 1 - phase) of it: no cycles
     # from two-footed hops, where both feet land together; 0 = every touch-down pair
     alternation_phase: float = Field(0.2, ge=0, lt=0.5)
-    joint_map: dict[str, str] = {}  # landmark -> joint name, for unknown skeletons
+    skeleton: dict[str, str] = {}  # role -> joint overrides (stages/motion/skeleton.py)
     plot: bool = True
+
+    @model_validator(mode="before")
+    @classmethod
+    def _deprecated_joint_map(cls, data: Any) -> Any:
+        """``joint_map`` is the old name of ``skeleton`` (kept as an alias, with a warning)."""
+        if isinstance(data, dict) and "joint_map" in data:
+            data = dict(data)
+            old = data.pop("joint_map")
+            if "skeleton" in data:
+                raise ValueError("give either skeleton or its old name joint_map, not both")
+            warnings.warn(
+                "features: param joint_map is deprecated, write skeleton",
+                FutureWarning,
+                stacklevel=2,
+            )
+            data["skeleton"] = old
+        return data
 
 
 class FeaturesStage(Stage):
@@ -46,8 +65,6 @@ class FeaturesStage(Stage):
     libraries = ("numpy", "scipy", "matplotlib")
 
     def run(self, inputs: Inputs, params: FeaturesParams, out_dir: Path) -> None:
-        import warnings
-
         import numpy as np
 
         from stages.features import gait
@@ -55,6 +72,8 @@ class FeaturesStage(Stage):
         from stages.features.mass_tables import MASS_TABLES
         from stages.features.write import write_cycles_csv, write_features_csv
         from stages.motion import MOTION_FILE, load_motion
+        from stages.motion.body import ShortClipError
+        from stages.motion.skeleton import SkeletonError
 
         src = inputs.path
         npz = src / MOTION_FILE if src.is_dir() else src
@@ -74,18 +93,20 @@ class FeaturesStage(Stage):
             window_s=params.gait_window_s,
             alternation_phase=params.alternation_phase,
         )
+        # the warnings are recorded in info (the artifact says what was assumed) and
+        # re-issued, so that the engine shows them as the task's notes
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             try:
                 f = compute_features(
                     motion, params.mass_table, params.smooth_window_s, gp,
-                    params.joint_map, positions,
+                    params.skeleton, positions,
                 )  # fmt: skip
-            except ValueError as e:
+            except (SkeletonError, ShortClipError) as e:
                 raise StageError(f"{npz}: {e}") from None
         notes = [str(w.message) for w in caught]
-        for msg in notes:
-            print(f"warning: {inputs.item}: {msg}")
+        for w in caught:
+            warnings.warn(w.message, w.category, stacklevel=1)
         info = {
             "item": inputs.item,
             "source": motion.provenance.get("source", str(npz)),

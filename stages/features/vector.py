@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from stages.features.body import Body
-from stages.features.skeleton_map import SkeletonMap
 from stages.motion import quat
+from stages.motion.body import Body
+from stages.motion.skeleton import SkeletonMap
 
 # (segment landmark, parent landmarks in order of preference); "world" = heading frame.
 ROTATION_JOINTS: tuple[tuple[str, tuple[str, ...]], ...] = (

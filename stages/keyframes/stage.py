@@ -81,6 +81,7 @@ class KeyframesStage(Stage):
         from stages.keyframes.spec import check_against_robot, load_spec, read_spec
         from stages.keyframes.standing import standing_base_height_m
         from stages.robot import load_robot
+        from stages.robot.config import RobotConfigError
         from stages.trajectory import RobotTrajectory, save_trajectory
 
         if params.file:
@@ -90,7 +91,7 @@ class KeyframesStage(Stage):
         ref = inputs.resolve(spec.robot) if "/" in spec.robot else spec.robot
         try:
             robot = load_robot(ref)
-        except Exception as e:
+        except RobotConfigError as e:
             raise StageError(f"{spec.source}: robot {spec.robot!r}: {e}") from None
         lim = robot.limits
         check_against_robot(spec, robot.joint_names, lim.lower_rad, lim.upper_rad)

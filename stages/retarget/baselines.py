@@ -36,9 +36,9 @@ def map_item(inputs: Inputs, params: Any) -> Mapped:
     import time
 
     from runner.errors import StageError
+    from stages.motion.skeleton import SkeletonError
     from stages.retarget.contacts import foot_contacts
     from stages.retarget.mapping import MappingParamError, map_motion
-    from stages.retarget.profiles import SkeletonProfileError
     from stages.retarget.write import check_layout
 
     motion, robot = load_inputs(inputs, params.robot)
@@ -46,7 +46,7 @@ def map_item(inputs: Inputs, params: Any) -> Mapped:
     tic = time.perf_counter()
     try:
         targets = map_motion(motion, robot, params.fps, params.skeleton, dict(params.mapping))
-    except (SkeletonProfileError, MappingParamError) as exc:
+    except (SkeletonError, MappingParamError) as exc:
         raise StageError(f"{inputs.path}: {exc}") from None
     contact = foot_contacts(targets.human_feet_m, params.fps)
     return Mapped(motion, robot, targets, contact, layout, time.perf_counter() - tic)

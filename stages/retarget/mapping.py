@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from stages.motion import Motion
-from stages.retarget.profiles import Profile, detect_profile
+from stages.motion.skeleton import RETARGET_ROLES, SkeletonMap, map_skeleton
 
 #: Parent of each robot keypoint in the mapping tree (pelvis is the root).
 PARENT: dict[str, str] = {
@@ -46,7 +46,7 @@ PARENT: dict[str, str] = {
 #: Robot keypoint -> human role (pelvis and chest are midpoints of two roles).
 ROLE_OF: dict[str, str] = {
     "head": "head",
-    **{f"{s}_{k}": f"{s}_{r}" for s in ("left", "right")
+    **{f"{s}_{k}": f"{s[0]}_{r}" for s in ("left", "right")
        for k, r in (("shoulder", "shoulder"), ("elbow", "elbow"), ("hand", "wrist"),
                     ("hip", "hip"), ("knee", "knee"), ("foot", "ankle"))},
 }  # fmt: skip
@@ -101,11 +101,12 @@ def frame_xz(x_hint: np.ndarray, z_hint: np.ndarray) -> np.ndarray:
     return np.stack([x, y, np.cross(x, y)], axis=-1)
 
 
-def human_points(motion: Motion, profile: Profile, positions: np.ndarray) -> dict[str, np.ndarray]:
-    """Role positions (T, 3) plus the derived ``pelvis`` and ``chest`` midpoints."""
-    pts = {role: positions[:, motion.index(j)] for role, j in profile.joints.items()}
-    pts["pelvis"] = 0.5 * (pts["left_hip"] + pts["right_hip"])
-    pts["chest"] = 0.5 * (pts["left_shoulder"] + pts["right_shoulder"])
+def human_points(skeleton: SkeletonMap, positions: np.ndarray) -> dict[str, np.ndarray]:
+    """Positions (T, 3) of the retargeted roles plus the derived ``pelvis`` and ``chest``
+    midpoints (the hips' and the shoulders')."""
+    pts = {role: positions[:, skeleton.index[role]] for role in RETARGET_ROLES}
+    pts["pelvis"] = 0.5 * (pts["l_hip"] + pts["r_hip"])
+    pts["chest"] = 0.5 * (pts["l_shoulder"] + pts["r_shoulder"])
     return pts
 
 
@@ -120,13 +121,12 @@ def human_frames(pts: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Canonical human frames (T, 3, 3) of the oriented keypoints (x fwd, y left, z up)."""
     up = pts["chest"] - pts["pelvis"]
     out = {
-        "pelvis": frame_yz(pts["left_hip"] - pts["right_hip"], up),
-        "chest": frame_yz(pts["left_shoulder"] - pts["right_shoulder"], up),
+        "pelvis": frame_yz(pts["l_hip"] - pts["r_hip"], up),
+        "chest": frame_yz(pts["l_shoulder"] - pts["r_shoulder"], up),
     }
     for s in ("left", "right"):
-        out[f"{s}_foot"] = frame_xz(
-            pts[f"{s}_toe"] - pts[f"{s}_ankle"], pts[f"{s}_knee"] - pts[f"{s}_ankle"]
-        )
+        toe, ankle, knee = (pts[f"{s[0]}_{r}"] for r in ("toe", "ankle", "knee"))
+        out[f"{s}_foot"] = frame_xz(toe - ankle, knee - ankle)
     return out
 
 
@@ -154,16 +154,16 @@ def build_mapping(
     motion: Motion,
     positions: np.ndarray,
     robot: Any,
-    profile: Profile,
+    skeleton: SkeletonMap,
     overrides: dict[str, Any] | None = None,
 ) -> Mapping:
     """Measure both skeletons and derive alpha, beta and R* (see the module docstring)."""
     overrides = overrides or {}
     ref = robot_reference(robot)
-    pts = human_points(motion, profile, positions)
+    pts = human_points(skeleton, positions)
     hk = human_keypoints(pts)
     floor = float(np.percentile(np.minimum.reduce(
-        [pts[f"{s}_{r}"][:, 2] for s in ("left", "right") for r in ("ankle", "toe")]), 2))  # fmt: skip
+        [pts[f"{s}_{r}"][:, 2] for s in "lr" for r in ("ankle", "toe")]), 2))  # fmt: skip
     h_len = {
         _seg(p, c): float(np.median(np.linalg.norm(hk[c] - hk[p], axis=-1)))
         for c, p in PARENT.items()
@@ -183,7 +183,7 @@ def build_mapping(
         for s in segs:
             alpha[s] = chain_alpha[cname]
     h_ankle = float(np.percentile(
-        np.concatenate([pts[f"{s}_ankle"][:, 2] for s in ("left", "right")]) - floor, 5))  # fmt: skip
+        np.concatenate([pts[f"{s}_ankle"][:, 2] for s in "lr"]) - floor, 5))  # fmt: skip
     legs_h = [h_len[_seg("left_hip", "left_knee")] + h_len[_seg("left_knee", "left_foot")],
               h_len[_seg("right_hip", "right_knee")] + h_len[_seg("right_knee", "right_foot")]]  # fmt: skip
     legs_r = [r_len[_seg("left_hip", "left_knee")] + r_len[_seg("left_knee", "left_foot")],
@@ -219,13 +219,13 @@ def build_mapping(
     }
     frames = human_frames(pts)
     for s in ("left", "right"):
-        low = pts[f"{s}_ankle"][:, 2] - floor < h_ankle + 0.03  # near-stance frames
+        low = pts[f"{s[0]}_ankle"][:, 2] - floor < h_ankle + 0.03  # near-stance frames
         x = frames[f"{s}_foot"][low if low.any() else slice(None), :, 0]
         pitch = float(np.median(np.arcsin(np.clip(-x[:, 2], -1, 1))))
         c, sn = np.cos(pitch), np.sin(pitch)
         f_ref[f"{s}_foot"] = np.array([[c, 0, sn], [0, 1, 0], [-sn, 0, c]])
     r_star = {k: f_ref[k].T @ ref["rot"][k] for k in ORIENTED}
-    return Mapping(profile.name, alpha, chain_alpha, beta, r_star, floor, h_len, r_len)
+    return Mapping(skeleton.family, alpha, chain_alpha, beta, r_star, floor, h_len, r_len)
 
 
 def resample_positions(positions: np.ndarray, fps_in: float, fps_out: float) -> np.ndarray:
@@ -248,10 +248,10 @@ def map_motion(
     overrides: dict[str, Any] | None = None,
 ) -> Targets:
     """Robot keypoint targets (positions, oriented-keypoint rotations) at ``fps``."""
-    profile = detect_profile(motion.joint_names, skeleton)
+    smap = map_skeleton(motion.joint_names, skeleton, required=RETARGET_ROLES)
     positions = resample_positions(motion.positions(), motion.fps, fps)
-    mapping = build_mapping(motion, positions, robot, profile, overrides)
-    pts = human_points(motion, profile, positions - [0.0, 0.0, mapping.human_floor_m])
+    mapping = build_mapping(motion, positions, robot, smap, overrides)
+    pts = human_points(smap, positions - [0.0, 0.0, mapping.human_floor_m])
     hk = human_keypoints(pts)
     out = {"pelvis": mapping.alpha["root"] * hk["pelvis"] + mapping.beta_m["pelvis"]}
     for child, parent in PARENT.items():  # dict order is parents first
@@ -262,7 +262,7 @@ def map_motion(
         )
     frames = human_frames(pts)
     rot = np.stack([frames[k] @ mapping.r_star[k] for k in ORIENTED], axis=1)
-    feet = {s: np.stack([pts[f"{s}_ankle"], pts[f"{s}_toe"]], axis=1) for s in ("left", "right")}
+    feet = {s: np.stack([pts[f"{s[0]}_ankle"], pts[f"{s[0]}_toe"]], axis=1) for s in ("left", "right")}
     pos = np.stack([out[k] for k in robot.keypoint_names], axis=1)
     human = np.stack([hk[k] for k in robot.keypoint_names], axis=1)
     return Targets(float(fps), pos, rot, feet, mapping, human)

@@ -31,7 +31,7 @@ class RetargetParams(Params):
     workers: int = Field(1, ge=1)
     ipopt: dict[str, float | int | str] = {}  # extra IPOPT options, e.g. {"ipopt.max_iter": 100}
     fatrop: dict[str, float | int | str] = {}  # extra fatrop options, e.g. {"max_iter": 100}
-    skeleton: dict[str, str] | None = None  # role -> joint for skeletons no profile knows
+    skeleton: dict[str, str] | None = None  # role -> joint overrides (stages/motion/skeleton.py)
     mapping: dict[str, Any] = {}  # {"alpha": {chain: x}, "beta_m": {keypoint: [x, y, z]}}
     # trajectory.csv layout; auto: openloong for qinglong, unitree_lafan for unitree_g1, else plain
     csv_layout: Literal["auto", "openloong", "unitree_lafan", "plain"] = "auto"
@@ -92,9 +92,9 @@ class RetargetStage(Stage):
 
     def run(self, inputs: Inputs, params: RetargetParams, out_dir: Path) -> None:
         from runner.errors import StageError
+        from stages.motion.skeleton import SkeletonError
         from stages.retarget.mapping import MappingParamError
         from stages.retarget.metrics import trajectory_metrics
-        from stages.retarget.profiles import SkeletonProfileError
         from stages.retarget.solve import DEFAULT_WEIGHTS, retarget_nlp
         from stages.retarget.write import check_layout, write_item
 
@@ -110,7 +110,7 @@ class RetargetStage(Stage):
                 solver=params.solver,
                 workers=params.workers,
             )  # fmt: skip
-        except (SkeletonProfileError, MappingParamError) as exc:
+        except (SkeletonError, MappingParamError) as exc:
             raise StageError(f"{inputs.path}: {exc}") from None
         n = res.qpos.shape[0]
         metrics = trajectory_metrics(

@@ -141,3 +141,27 @@ def relative_point_jacobian(
     # velocity of the end point relative to a point fixed to the base body at its position
     v_rel = J_end[:3] - J_base[:3] - np.cross(J_base[3:].T, r).T
     return pose.rotations[ib].T @ v_rel
+
+
+def moving_joints(
+    robot: Robot, base_keypoint: str, end_keypoint: str, n_samples: int = 16
+) -> tuple[str, ...]:
+    """Joints on the path between two keypoints that actually move the end point.
+
+    A joint whose axis passes through the end point (a wrist roll at the wrist centre) is
+    on the path but does not move it; sampling it would only multiply the work. The test is
+    numeric: the end point's Jacobian column, relative to the base body, over random
+    in-limit configurations.
+    """
+    path = robot.path_joints(
+        robot.keypoints[base_keypoint].moving_body, robot.keypoints[end_keypoint].moving_body
+    )
+    rng = np.random.default_rng(0)
+    lim = robot.limits
+    norms = np.zeros(len(path))
+    idx = [robot.joint_index(j) for j in path]
+    for _ in range(n_samples):
+        joints = rng.uniform(lim.lower_rad, lim.upper_rad)
+        J = relative_point_jacobian(robot, joints, base_keypoint, end_keypoint)  # (3, n)
+        norms = np.maximum(norms, np.linalg.norm(J[:, idx], axis=0))
+    return tuple(j for j, nrm in zip(path, norms) if nrm > 1e-9)

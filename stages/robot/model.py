@@ -281,31 +281,6 @@ class Robot:
         extra = tuple(k for k in self.config.keypoints if k not in KEYPOINTS)
         return KEYPOINTS + extra
 
-    def moving_joints(
-        self, base_keypoint: str, end_keypoint: str, n_samples: int = 16
-    ) -> tuple[str, ...]:
-        """Joints on the path between two keypoints that actually move the end point.
-
-        A joint whose axis passes through the end point (a wrist roll at the wrist centre)
-        is on the path but does not move it; sampling it would only multiply the work. The
-        test is numeric: the end point's Jacobian column, relative to the base body, over
-        random in-limit configurations.
-        """
-        from stages.robot.kinematics import relative_point_jacobian
-
-        path = self.path_joints(
-            self.keypoints[base_keypoint].moving_body, self.keypoints[end_keypoint].moving_body
-        )
-        rng = np.random.default_rng(0)
-        lim = self.limits
-        norms = np.zeros(len(path))
-        idx = [self.joint_index(j) for j in path]
-        for _ in range(n_samples):
-            joints = rng.uniform(lim.lower_rad, lim.upper_rad)
-            J = relative_point_jacobian(self, joints, base_keypoint, end_keypoint)  # (3, n)
-            norms = np.maximum(norms, np.linalg.norm(J[:, idx], axis=0))
-        return tuple(j for j, nrm in zip(path, norms) if nrm > 1e-9)
-
     def path_joints(self, body_from: str, body_to: str) -> tuple[str, ...]:
         """Actuated joints crossed walking the tree from ``body_from`` to ``body_to``.
 

@@ -3,7 +3,7 @@
 The seed samples each limb's joints at 15 degree steps ("recursive assignment") and
 plots the reachable end points. The number of samples is the product of the steps over
 the joints, so only the joints that actually move the end point are sampled
-(``Robot.moving_joints``): a wrist roll whose axis passes through the wrist centre adds
+(``kinematics.moving_joints``): a wrist roll whose axis passes through the wrist centre adds
 nothing but a factor of 16. The grid is expanded joint by joint along the chain, like
 the seed's recursion but on whole arrays: level ``k`` holds the poses of every sampled
 combination of the first ``k`` joints, so each placement is composed once per prefix,
@@ -105,9 +105,11 @@ def sample_limb(
     seed: int = 0,
 ) -> LimbWorkspace:
     """Sample one configured limb (``robot.config.workspace[limb]``)."""
+    from stages.robot.kinematics import moving_joints
+
     t0 = time.perf_counter()
     spec = robot.config.workspace[limb]
-    joints = robot.moving_joints(spec.base, spec.end)
+    joints = moving_joints(robot, spec.base, spec.end)
     lim = robot.limits
     step = np.deg2rad(step_deg)
     grids = {

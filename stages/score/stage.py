@@ -28,16 +28,6 @@ class ScoreParams(Params):
     label_first_frame: int | None = None  # None: from the motion's provenance
 
 
-def item_truth(meta: dict, segs: list, p: ScoreParams) -> list[float]:
-    """True cut times of one item in seconds from its motion frame 0."""
-    from stages.score.labels import source_frame_of_first, true_cuts_s
-
-    first = p.label_first_frame
-    if first is None:
-        first = source_frame_of_first(meta)
-    return true_cuts_s(segs, p.label_fps, first)
-
-
 class ScoreSegmentsStage(Stage):
     """Score every item's cuts against ground truth, per item and pooled."""
 
@@ -53,8 +43,7 @@ class ScoreSegmentsStage(Stage):
         return [root / params.labels]
 
     def run(self, inputs: Inputs, params: ScoreParams, out_dir: Path) -> None:
-        from stages.score.labels import read_labels
-        from stages.score.match import match_cuts
+        from stages.labels import item_truth, match_cuts, read_labels
 
         path = inputs.resolve(params.labels)
         labels = read_labels(path)
@@ -71,7 +60,7 @@ class ScoreSegmentsStage(Stage):
                 report["items"][item] = {"labelled": False}
                 continue
             detected = [c / meta["fps"] for c in meta["cuts"]]
-            truth = item_truth(meta, labels[item], params)
+            truth = item_truth(meta, labels[item], params.label_fps, params.label_first_frame)
             m = match_cuts(detected, truth, params.tolerance_s)
             pooled = [pooled[0] + m.correct, pooled[1] + m.detected, pooled[2] + m.manual]
             rows.append((item, m.correct, m.detected, m.manual, m.precision, m.recall))

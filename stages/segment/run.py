@@ -6,7 +6,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from stages.features.write import FeatureMatrix
+from stages.feature_matrix import FeatureMatrix
 from stages.segment.barbic import Trace, segment_both, segment_ppca
 from stages.segment.params import SegmentParams
 

@@ -15,6 +15,7 @@ Input: a features stage (``features.npz``). Outputs:
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 from runner.errors import StageError
@@ -36,7 +37,7 @@ class SegmentStage(Stage):
         return [root / params.labels] if params.labels else []
 
     def run(self, inputs: Inputs, params: SegmentParams, out_dir: Path) -> None:
-        from stages.features.write import FEATURES_FILE, load_feature_matrix
+        from stages.feature_matrix import FEATURES_FILE, load_feature_matrix
         from stages.segment.run import segment_matrix, segments_table
 
         src = inputs.path
@@ -46,9 +47,10 @@ class SegmentStage(Stage):
         fm = load_feature_matrix(npz, params.features)
         seg = segment_matrix(fm, params)
         if seg.n_frames < seg.frames["k"] + seg.frames["T"]:
-            print(
-                f"warning: {inputs.item}: {seg.n_frames} frames < k + T = "
-                f"{seg.frames['k'] + seg.frames['T']}: too short to cut, one segment"
+            warnings.warn(
+                f"{inputs.item}: {seg.n_frames} frames < k + T = "
+                f"{seg.frames['k'] + seg.frames['T']}: too short to cut, one segment",
+                stacklevel=2,
             )
         rows = segments_table(seg.cuts, seg.n_frames)
         lines = ["start_frame,end_frame,label"]
@@ -91,7 +93,7 @@ class SegmentStage(Stage):
 
 def _truth_frames(inputs: Inputs, params: SegmentParams, meta: dict) -> list[float] | None:
     """True cut times (s) of this item from the labels file, or None when it has none."""
-    from stages.score.labels import read_labels, source_frame_of_first, true_cuts_s
+    from stages.labels import read_labels, source_frame_of_first, true_cuts_s
 
     path = inputs.resolve(params.labels)
     labels = read_labels(path)

@@ -84,7 +84,7 @@ def behaviour_spans(
     labels_path: Path, motion: Motion, item: str, label_fps: float
 ) -> list[tuple[int, int, str]]:
     """The labels file's segments of ``item`` in motion frames (0-based inclusive)."""
-    from stages.score.labels import read_labels, source_frame_of_first
+    from stages.labels import read_labels, source_frame_of_first
 
     table = read_labels(labels_path)
     first = source_frame_of_first(motion.provenance)

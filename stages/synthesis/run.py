@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +11,9 @@ import numpy as np
 from runner.errors import StageError
 from runner.stage import Inputs
 from stages.motion import Motion, save_motion
+from stages.motion.body import body_geometry
+from stages.motion.contacts import ContactParams, foot_contacts
+from stages.motion.skeleton import SkeletonError, SkeletonMap, map_skeleton
 from stages.synthesis import smoothness
 from stages.synthesis.assemble import Assembled, assemble, lock_feet
 from stages.synthesis.graph import GraphParams, MotionGraph, largest_strong_component
@@ -38,7 +42,7 @@ def synthesize(inputs: Inputs, params, out_dir: Path) -> None:
         raise StageError(
             f"synthesize.params.joint_weights: no joint {bad[0]!r} in any clip; joints: {', '.join(sorted(names))}"
         )
-    nodes, warnings = make_nodes(motions, segments, min_frames, behaviours)
+    nodes, notes = make_nodes(motions, segments, min_frames, behaviours)
     if not nodes:
         raise StageError(
             f"synthesize: no clip is longer than min_node_s / 2 blend windows ({min_frames} frames)"
@@ -73,7 +77,7 @@ def synthesize(inputs: Inputs, params, out_dir: Path) -> None:
         base.fps, base.joint_names, base.parents, base.offsets, out.root_pos, out.rotations
     )
     positions = motion.positions()
-    smap = _skeleton_map(base.joint_names)
+    smap = _skeleton_map(base.joint_names, params.skeleton)
     feet = None
     if smap is not None:
         feet = [[smap.index[f"{s}_ankle"], smap.index[f"{s}_toe"]] for s in ("l", "r")]
@@ -97,11 +101,13 @@ def synthesize(inputs: Inputs, params, out_dir: Path) -> None:
     save_motion(motion, out_dir, positions=positions)
     _write_sources(out_dir / "sources.csv", out)
     metrics = _metrics(motions, items, used, out, positions, feet, motion.fps, params.smooth_s)
-    metrics.update(info, warnings=warnings, foot_lock_max_m=out.foot_lock_max_m)
+    metrics.update(info, warnings=notes, foot_lock_max_m=out.foot_lock_max_m)
     for t in metrics["transitions"]:
         if t["cost"] > threshold:
-            print(
-                f"warning: transition {t['from']} -> {t['to']} distance {t['cost']:.3f} > threshold {threshold:g}"
+            warnings.warn(
+                f"transition {t['from']} -> {t['to']} distance {t['cost']:.3f} > threshold"
+                f" {threshold:g}",
+                stacklevel=2,
             )
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
     if params.plot:
@@ -111,26 +117,22 @@ def synthesize(inputs: Inputs, params, out_dir: Path) -> None:
         plot_transitions(
             out_dir / "transitions.png", motion.rotations, motion.fps, joints, out.windows
         )
-    for msg in warnings:
-        print(f"warning: {msg}")
+    for msg in notes:
+        warnings.warn(msg, stacklevel=2)
 
 
-def _skeleton_map(joint_names: tuple[str, ...]):
-    from stages.features.skeleton_map import map_skeleton
-
+def _skeleton_map(joint_names: tuple[str, ...], overrides: dict[str, str]) -> SkeletonMap | None:
+    """The roles of the output skeleton; None (no foot lock, no plot) when it has no feet."""
     try:
-        return map_skeleton(joint_names)
-    except ValueError:
+        return map_skeleton(joint_names, overrides)
+    except SkeletonError as exc:
+        warnings.warn(f"synthesize: no foot lock or joint plot: {exc}", stacklevel=2)
         return None
 
 
-def _contacts(m: Motion, smap) -> np.ndarray:
-    """(T, 2) support flags of the left and right foot (the features stage's rule)."""
-    from stages.features.body import body_geometry
-    from stages.features.gait import GaitParams, foot_contacts
-
-    body = body_geometry(m, smap, m.positions())
-    c = foot_contacts(body, m.fps, GaitParams())
+def _contacts(m: Motion, smap: SkeletonMap) -> np.ndarray:
+    """(T, 2) support flags of the left and right foot (the shared contact rule)."""
+    c = foot_contacts(body_geometry(m, smap, m.positions()), m.fps, ContactParams())
     return np.stack([c["l"], c["r"]], axis=1)
 
 

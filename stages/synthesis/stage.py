@@ -47,6 +47,7 @@ class SynthesizeParams(Params):
     labels: str | None = None  # behaviour labels (file,start_frame,end_frame,label) naming nodes
     label_fps: float = Field(120.0, gt=0)  # frame rate of the labels file's frame numbers
     foot_lock: bool = True
+    skeleton: dict[str, str] = {}  # role -> joint overrides of the output skeleton (feet, plot)
     smooth_s: float = Field(0.1, ge=0)  # Savitzky-Golay window of the acceleration check
     plot: bool = True
 

@@ -41,6 +41,10 @@ if TYPE_CHECKING:
 Mode = Literal["free", "assisted", "fixed"]
 
 
+class SimModelError(ValueError):
+    """The robot's MuJoCo model cannot be simulated as asked (the message names the fix)."""
+
+
 class SimModel(NamedTuple):
     """A compiled model ready for PD tracking, with name-resolved indices (config order)."""
 
@@ -104,7 +108,7 @@ def build_model(
     import mujoco
 
     if mode not in ("free", "assisted", "fixed"):
-        raise ValueError(f"mode must be 'free', 'assisted' or 'fixed', got {mode!r}")
+        raise SimModelError(f"mode must be 'free', 'assisted' or 'fixed', got {mode!r}")
     base_name = robot.config.base_body
     if mode == "fixed":
         spec = robot.mj_spec()  # robot.yaml's self-collision exclusions included
@@ -141,7 +145,7 @@ def build_model(
     }
     missing = [n for n, j in zip(robot.joint_names, jid) if j not in by_joint]
     if missing:
-        raise ValueError(f"{robot.config.mjcf_path}: no actuator drives joints {missing}")
+        raise SimModelError(f"{robot.config.mjcf_path}: no actuator drives joints {missing}")
     act = np.array([by_joint[j] for j in jid])
     kinds = tuple(_actuator_kind(m, a) for a in act)
     limit = _torque_limits(robot, m, act, jid)
@@ -171,7 +175,7 @@ def build_model(
     if mode != "fixed":
         j = m.body_jntadr[base]
         if j < 0 or m.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE:
-            raise ValueError(f"{robot.config.mjcf_path}: base body {base_name} has no free joint")
+            raise SimModelError(f"{robot.config.mjcf_path}: base body {base_name} has no free joint")
         base_qpos, base_dof = int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])
     return SimModel(
         model=m,
@@ -492,7 +496,7 @@ def _torque_limits(robot: Robot, m, act: np.ndarray, jid: np.ndarray) -> np.ndar
     limit = np.min(np.where(np.stack(cands) > 0, np.stack(cands), np.inf), axis=0)
     bad = [robot.joint_names[i] for i in np.flatnonzero(~np.isfinite(limit))]
     if bad:
-        raise ValueError(
+        raise SimModelError(
             f"{robot.name}: no torque limit for joints {bad}; set limits.<joint>.torque_nm"
             " in robot.yaml"
         )

@@ -82,7 +82,7 @@ class ValidateStage(Stage):
         from stages.validate.gains import validation_gains
         from stages.validate.metrics import compute_metrics
         from stages.validate.reference import sample_reference
-        from stages.validate.sim import build_model, simulate
+        from stages.validate.sim import SimModelError, build_model, simulate
 
         src = inputs.path
         path = src / TRAJECTORY_FILE if src.is_dir() else src
@@ -131,7 +131,7 @@ class ValidateStage(Stage):
                 params.integrator,
                 params.timestep_s,
             )
-        except ValueError as exc:
+        except SimModelError as exc:
             raise StageError(str(exc)) from None
         dt = float(sm.model.opt.timestep)
         ref = sample_reference(traj, dt, params.duration_s, params.interpolation)

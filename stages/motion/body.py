@@ -1,4 +1,4 @@
-"""Per-frame body geometry from a motion: landmark points, heading, smoothed derivatives.
+"""Per-frame body geometry from a motion: role points, heading, smoothed derivatives.
 
 Everything here is in the motion artifact's frame: metres, Z up, X forward; heading is
 the body's own forward direction (perpendicular to the hip line, horizontal), so features
@@ -11,14 +11,18 @@ from typing import NamedTuple
 
 import numpy as np
 
-from stages.features.skeleton_map import SkeletonMap
-from stages.motion import Motion
+from stages.motion.motion import Motion
+from stages.motion.skeleton import SkeletonMap
 
 UP = np.array([0.0, 0.0, 1.0])
 
 
+class ShortClipError(ValueError):
+    """The clip has too few frames for a derivative filter."""
+
+
 class Body(NamedTuple):
-    """Landmark positions and body frame of every frame."""
+    """Role positions and body frame of every frame."""
 
     points: dict[str, np.ndarray]  # name -> (T, 3) m
     spine: list[np.ndarray]  # trunk polyline neck -> mid-hip, each (T, 3) m
@@ -32,7 +36,7 @@ def _first_child(parents: np.ndarray, j: int) -> int:
 
 
 def body_geometry(motion: Motion, smap: SkeletonMap, positions: np.ndarray) -> Body:
-    """Landmarks plus derived points (mid-hip, head top, hand ends, missing toes).
+    """Role points plus derived points (mid-hip, head top, hand ends, missing toes).
 
     Derived points, because the mocap skeleton has no marker there:
         * ``head_end`` (vertex): the head's child joint (BVH end site) when present, else
@@ -83,7 +87,7 @@ def smoothed_derivatives(
     if n < win:
         win = n if n % 2 == 1 else n - 1
     if win < 5:
-        raise ValueError(f"clip of {n} frames is too short to differentiate (need >= 5)")
+        raise ShortClipError(f"clip of {n} frames is too short to differentiate (need >= 5)")
     dt = 1.0 / fps
     v = savgol_filter(x, win, 3, deriv=1, delta=dt, axis=0, mode="interp")
     a = savgol_filter(x, win, 3, deriv=2, delta=dt, axis=0, mode="interp")

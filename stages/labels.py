@@ -1,4 +1,7 @@
-"""Ground-truth segment labels: ``file,start_frame,end_frame,label`` (datasets/cmu/labels.csv).
+"""Ground-truth segment labels and how detected cuts are scored against them.
+
+Labels files are ``file,start_frame,end_frame,label`` (datasets/cmu/labels.csv). Shared by
+the segment, score and synthesis stage families.
 
 Frames in the labels file are 1-based inclusive source (AMC) frame numbers at
 ``label_fps``. Motion frame i (0-based) is source frame number ``first + i``, where
@@ -14,6 +17,8 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 from typing import NamedTuple
+
+import numpy as np
 
 from runner.errors import StageError
 
@@ -76,3 +81,52 @@ def source_frame_of_first(info: dict) -> int:
 def true_cuts_s(segs: list[LabelSegment], label_fps: float, first_frame: int) -> list[float]:
     """Times (s, from motion frame 0) of the first frame of every segment after the first."""
     return [(s.start_frame - first_frame) / label_fps for s in segs[1:]]
+
+
+def item_truth(
+    info: dict, segs: list[LabelSegment], label_fps: float, label_first_frame: int | None
+) -> list[float]:
+    """True cut times (s from motion frame 0) of one item; ``label_first_frame`` None: from
+    the motion's provenance in ``info``."""
+    first = source_frame_of_first(info) if label_first_frame is None else label_first_frame
+    return true_cuts_s(segs, label_fps, first)
+
+
+# ---------------------------------------------------------------- matching cuts
+# One-to-one matching of detected and true cut times within a tolerance.
+#
+# Each true cut may be claimed by at most one detection and vice versa (a burst of three
+# detections around one transition scores one hit and two false alarms). Among the
+# matchings with the most pairs within the tolerance, the one with the smallest total time
+# error is taken (Hungarian algorithm with a prohibitive cost for out-of-tolerance pairs).
+
+
+class Match(NamedTuple):
+    correct: int  # A
+    detected: int  # Q
+    manual: int  # M
+    pairs: list[tuple[float, float]]  # (detected_s, true_s)
+
+    @property
+    def precision(self) -> float:
+        return self.correct / self.detected if self.detected else float(self.manual == 0)
+
+    @property
+    def recall(self) -> float:
+        return self.correct / self.manual if self.manual else 1.0
+
+
+def match_cuts(detected_s: list[float], true_s: list[float], tolerance_s: float) -> Match:
+    """Maximum one-to-one matching of |detected - true| <= tolerance_s."""
+    from scipy.optimize import linear_sum_assignment
+
+    d, t = np.asarray(detected_s, float), np.asarray(true_s, float)
+    if len(d) == 0 or len(t) == 0:
+        return Match(0, len(d), len(t), [])
+    err = np.abs(d[:, None] - t[None, :])
+    ok = err <= tolerance_s + 1e-9
+    big = 1.0 + err[ok].sum() if ok.any() else 1.0
+    cost = np.where(ok, err / (tolerance_s + 1e-9) * 1e-3, big * 1e3)
+    rows, cols = linear_sum_assignment(cost)
+    pairs = [(float(d[i]), float(t[j])) for i, j in zip(rows, cols) if ok[i, j]]
+    return Match(len(pairs), len(d), len(t), sorted(pairs))

@@ -1,7 +1,7 @@
 """Writing ROS 2 messages to MCAP files and rosbag2 folders, without ROS.
 
-Shared by ingest (motion -> TF recordings, for round trips and Foxglove) and the export
-stages (robot trajectories -> JointState + TF). A message stream is an iterable of
+Shared by ingest (reading recordings back in round trips) and the export stages (robot
+trajectories -> JointState + TF, human motion -> TF in :mod:`stages.rosio.motion`). A message stream is an iterable of
 ``(topic, msgtype, t_ns, message)`` in time order, messages built from ``typestore()``.
 """
 

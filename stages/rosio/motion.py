@@ -6,7 +6,8 @@ What is written (ROS 2 CDR messages, ``xyzw`` quaternions as ROS wants):
   joint: the root relative to ``world``, every other joint relative to its parent joint
   (translation = rest offset, rotation = local rotation). Foxglove's 3D panel draws it.
 * ``/skeleton`` (``std_msgs/msg/String``, once, latched-style at the first stamp): JSON
-  with joint names, parents, offsets (m), fps and the provenance; the MCAP file also gets
+  with joint names, parents, offsets (m), fps, the skeleton family and each joint's
+  anatomical role (stages/motion/skeleton.py) and the provenance; the MCAP file also gets
   a ``skeleton`` metadata record with the same names/parents.
 * ``mode="pose"``: instead of ``/tf``, one ``geometry_msgs/msg/PoseStamped`` topic
   ``/pose/<joint>`` per joint with its world pose.
@@ -22,6 +23,7 @@ import numpy as np
 
 from stages import rosio
 from stages.motion import Motion, quat
+from stages.motion.skeleton import map_skeleton
 
 
 def _stamps_ns(motion: Motion) -> np.ndarray:
@@ -29,13 +31,17 @@ def _stamps_ns(motion: Motion) -> np.ndarray:
 
 
 def skeleton_json(motion: Motion) -> str:
-    """The skeleton description published on ``/skeleton``."""
+    """The skeleton description published on ``/skeleton``: joints, offsets, and the
+    anatomical role of each joint the skeleton family names (``roles``: role -> joint)."""
+    smap = map_skeleton(motion.joint_names, required=())
     return json.dumps(
         {
             "joint_names": list(motion.joint_names),
             "parents": motion.parents.tolist(),
             "offsets_m": motion.offsets.tolist(),
             "fps": motion.fps,
+            "skeleton_family": smap.family,
+            "roles": smap.joints(motion.joint_names),
             "quaternion_order": "ros xyzw in messages",
             "provenance": motion.provenance,
         },

@@ -52,23 +52,20 @@ class SegmentSweepStage(Stage):
         return [root / params.labels]
 
     def run(self, inputs: Inputs, params: SweepParams, out_dir: Path) -> None:
-        from stages.features.write import load_feature_matrix
-        from stages.score.labels import read_labels
-        from stages.score.match import match_cuts
-        from stages.score.stage import ScoreParams, item_truth
+        from stages.feature_matrix import load_feature_matrix
+        from stages.labels import item_truth, match_cuts, read_labels
         from stages.segment.run import segment_matrix
 
         path = inputs.resolve(params.labels)
         labels = read_labels(path)
-        sp = ScoreParams(
-            labels=params.labels, tolerance_s=params.tolerance_s, label_fps=params.label_fps,
-            label_first_frame=params.label_first_frame,
-        )  # fmt: skip
         clips = {}
         for item, folder in sorted(inputs.paths.items()):
             if item in labels:
                 fm = load_feature_matrix(folder, params.segment.features)
-                clips[item] = (fm, item_truth(fm.info, labels[item], sp))
+                clips[item] = (
+                    fm,
+                    item_truth(fm.info, labels[item], params.label_fps, params.label_first_frame),
+                )
         if not clips:
             raise StageError(f"{path}: labels name none of the items {sorted(inputs.paths)}")
         mode = params.segment.threshold

@@ -47,8 +47,8 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    from stages.features.compute import compute_features
     from stages.feature_matrix import FeatureMatrix
+    from stages.features.compute import compute_features
     from stages.segment.params import SegmentParams
     from stages.segment.run import segment_matrix
 

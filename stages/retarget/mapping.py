@@ -262,7 +262,9 @@ def map_motion(
         )
     frames = human_frames(pts)
     rot = np.stack([frames[k] @ mapping.r_star[k] for k in ORIENTED], axis=1)
-    feet = {s: np.stack([pts[f"{s[0]}_ankle"], pts[f"{s[0]}_toe"]], axis=1) for s in ("left", "right")}
+    feet = {
+        s: np.stack([pts[f"{s[0]}_ankle"], pts[f"{s[0]}_toe"]], axis=1) for s in ("left", "right")
+    }
     pos = np.stack([out[k] for k in robot.keypoint_names], axis=1)
     human = np.stack([hk[k] for k in robot.keypoint_names], axis=1)
     return Targets(float(fps), pos, rot, feet, mapping, human)

@@ -69,6 +69,9 @@ stages:
   assist: {uses: validate, input: retarget, params: {mode: assisted}}
   assist_g1: {uses: validate, input: retarget_g1, params: {mode: assisted}}
   validate_keyframes: {uses: validate, input: keyframes, params: {mode: free, render: true, video_fps: 15}}
+  # kinematic pictures (no physics) for the report's clips that have no validation video
+  preview: {uses: preview, input: retarget}
+  preview_g1: {uses: preview, input: retarget_g1}
 
   # --- exports for ROS tools and Foxglove ---
   mcap_qinglong: {uses: export_mcap, input: retarget}

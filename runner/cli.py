@@ -113,6 +113,12 @@ def build_parser() -> argparse.ArgumentParser:
         "report", help="write outputs/report/index.html from the current outputs"
     )
     _pipeline_args(report)
+    report.add_argument(
+        "--zip",
+        type=Path,
+        metavar="FILE",
+        help="also write FILE: the report and every file it links to, to send or archive",
+    )
     report.set_defaults(func=cmd_report)
 
     schema = sub.add_parser("schema", help="write the JSON Schema of pipeline files")
@@ -206,9 +212,15 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     session = Session(args.pipeline, args.overrides)
     try:
-        print(_write_report(session))
+        page = _write_report(session)
     finally:
         session.close()
+    print(page)
+    if args.zip:
+        from runner.report import write_bundle
+
+        n, size = write_bundle(page.parent, session.pipe.outputs_dir, args.zip)
+        print(f"{args.zip}: {n} files, {size / 1e6:.1f} MB before compression")
     return 0
 
 

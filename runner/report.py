@@ -202,6 +202,41 @@ def write_report(ctx: ReportContext) -> Path:
     return path
 
 
+LINK = re.compile(r"""(?:src|href)=['"]([^'"#?]+)""")
+
+
+def write_bundle(report_dir: Path, outputs_dir: Path, zip_path: Path) -> tuple[int, int]:
+    """Zip the report with every file its pages link to, paths relative to ``outputs/``,
+    so that the unzipped folder opens offline like the original. Returns (files, bytes)."""
+    import zipfile
+
+    files = {
+        p.resolve(): p for p in report_dir.rglob("*") if p.is_file() and not p.name.startswith(".")
+    }
+    for page in report_dir.rglob("*.html"):
+        for ref in LINK.findall(page.read_text(encoding="utf-8")):
+            if ref.startswith(("http:", "https:", "data:", "/", "file:")):
+                continue
+            target = page.parent / ref
+            if target.is_file():
+                files.setdefault(target.resolve(), target)
+    outputs = outputs_dir.resolve()
+    tmp = zip_path.with_name(f".{zip_path.name}.tmp")
+    total = 0
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        for real, shown in sorted(files.items(), key=lambda kv: str(kv[1])):
+            rel = os.path.relpath(os.path.abspath(shown), outputs)
+            if rel.startswith(".."):
+                continue  # a link outside outputs/: not ours to ship
+            compress = (
+                zipfile.ZIP_STORED if real.suffix in (".mp4", ".png") else zipfile.ZIP_DEFLATED
+            )
+            z.write(real, f"outputs/{rel}", compress_type=compress)
+            total += real.stat().st_size
+    os.replace(tmp, zip_path)
+    return len(files), total
+
+
 def write_atomic(path: Path, text: str) -> None:
     """Write a text file through a temp file and a rename: a reader never sees half of it."""
     path.parent.mkdir(parents=True, exist_ok=True)

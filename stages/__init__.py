@@ -21,6 +21,7 @@ BUILTIN: dict[str, str] = {
     "synthesize": "stages.synthesis.stage:SynthesizeStage",
     "keyframes": "stages.keyframes.stage:KeyframesStage",
     "validate": "stages.validate.stage:ValidateStage",
+    "preview": "stages.validate.preview:PreviewStage",
     "dynamics": "stages.dynamics.stage:DynamicsStage",
     "export_mcap": "stages.export.stage:ExportMcapStage",
     "export_rosbag": "stages.export.stage:ExportRosbagStage",

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from browser import CHROMIUM, load_page, relative_under
+from browser import CHROMIUM, broken_links, load_page, open_page, relative_under
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -57,9 +57,34 @@ def test_default_pipeline_end_to_end(tmp_path: Path) -> None:
     assert load.images and all(w > 0 for _, w in load.images)
     assert all(relative_under(page, src, repo / "outputs") for src, _ in load.images + load.videos)
     assert not load.errors and not load.failed_requests, (load.errors, load.failed_requests)
+    _check_matrix_and_player(repo / "outputs")
 
     start = time.perf_counter()
     warm = subprocess.run(cmd, cwd=repo, capture_output=True, text=True, timeout=120, check=False)
     assert warm.returncode == 0
     assert {t["status"] for t in json.loads((repo / "s.json").read_text())["tasks"]} == {"cached"}
     assert time.perf_counter() - start < 5.0  # goal 2 s on an idle machine; margin for a busy one
+
+
+def _check_matrix_and_player(outputs: Path) -> None:
+    """The verdict matrix has a cell per clip and robot, every clip page resolves, and the
+    synthesised sequence plays in 3D with both robots' meshes."""
+    index = outputs / "report" / "index.html"
+    with open_page(index) as p:
+        assert broken_links(p.page, index, outputs) == []
+        heads = p.page.eval_on_selector_all("table.matrix th", "hs => hs.map(h => h.innerText)")
+        assert [h for h in heads if h] == ["qinglong", "unitree_g1"]
+        rows = p.page.eval_on_selector_all("table.matrix td.clip", "cs => cs.map(c => c.innerText)")
+        assert {"01_01", "synth", "goose-step184_Skeleton0", "arm_wave_qinglong"} <= set(rows)
+        assert p.page.query_selector(".nounit") is None
+        assert not p.errors and not p.failed_requests, (p.errors, p.failed_requests)
+    for page_path in sorted((outputs / "report" / "clips").glob("*.html")):
+        text = page_path.read_text()
+        assert "mf-view" in text and "nounit" not in text, page_path
+    synth = outputs / "report" / "clips" / "synth.html"
+    with open_page(synth, height=900) as p:
+        assert broken_links(p.page, synth, outputs) == []
+        p.page.wait_for_function("() => Number(document.getElementById('mf-view').dataset.meshes) > 60")
+        p.page.click("#mf-play")
+        p.page.wait_for_function("() => Number(document.getElementById('mf-frame').dataset.frame) > 10")
+        assert not p.errors and not p.failed_requests, (p.errors, p.failed_requests)

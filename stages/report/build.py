@@ -37,12 +37,8 @@ def build_sections(ctx: ReportContext) -> list[Section]:
         def href(item: str, column) -> str:
             return clip_href(item) + (f"#{column.anchor}" if column is not None else "")
 
-        covered = tuple(
-            dict.fromkeys(
-                [s for c in m.columns for s in c.trajectory_stages]
-                + [s for pairs in m.verdict_stages.values() for _, s in pairs]
-            )
-        )
+        rows = set(m.rows)  # every stage with a clip of the matrix is on the clip pages
+        covered = tuple(s for s in ctx.stages if rows & set(ctx.items(s)))
         body = (
             f"<link rel='stylesheet' href='{ASSETS}/report.css'>"
             f"<h2>Which clip can which robot perform?</h2>{counts_html(m)}"

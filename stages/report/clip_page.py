@@ -13,6 +13,7 @@ from stages.report.matrix import Cell, Matrix, trajectory_ancestors
 
 CLIPS_DIR = "clips"
 MAX_PICTURES = 8
+PREVIEW = "preview.png"  # the preview stage's kinematic picture (stages/validate/preview.py)
 
 
 def clip_href(item: str) -> str:
@@ -91,22 +92,28 @@ def _human_block(ctx: ReportContext, item: str, stages: list[str], page_dir: Pat
 
 def _media(ctx: ReportContext, stages: list[str], item: str, page_dir: Path) -> str:
     videos, pictures = [], []
-    for s in stages:
-        folder = ctx.item_dir(s, item)
-        if not folder.is_dir():
-            continue
-        files = sorted(p for p in folder.iterdir() if p.suffix in (".mp4", ".png"))
-        for p in files:
-            rel = esc(ctx.rel(p, page_dir))
-            cap = f"<figcaption>{esc(s)} / {esc(p.name)}</figcaption>"
-            if p.suffix == ".mp4":
-                videos.append(
-                    f"<figure><video controls muted preload='metadata' src='{rel}'></video>{cap}</figure>"
-                )
-            elif len(pictures) < MAX_PICTURES:
-                pictures.append(
-                    f"<figure><a href='{rel}'><img loading='lazy' src='{rel}' alt='{esc(p.stem)}'></a>{cap}</figure>"
-                )
+    found = [
+        (s, p)
+        for s in stages
+        if ctx.item_dir(s, item).is_dir()
+        for p in sorted(ctx.item_dir(s, item).iterdir())
+        if p.suffix in (".mp4", ".png")
+    ]
+    if any(p.suffix == ".mp4" for _, p in found):  # a simulation video beats the kinematic picture
+        found = [(s, p) for s, p in found if p.name != PREVIEW]
+    else:  # the kinematic picture first, where nothing was filmed
+        found.sort(key=lambda sp: sp[1].name != PREVIEW)
+    for s, p in found:
+        rel = esc(ctx.rel(p, page_dir))
+        cap = f"<figcaption>{esc(s)} / {esc(p.name)}</figcaption>"
+        if p.suffix == ".mp4":
+            videos.append(
+                f"<figure><video controls muted preload='metadata' src='{rel}'></video>{cap}</figure>"
+            )
+        elif len(pictures) < MAX_PICTURES:
+            pictures.append(
+                f"<figure><a href='{rel}'><img loading='lazy' src='{rel}' alt='{esc(p.stem)}'></a>{cap}</figure>"
+            )
     if not videos and not pictures:
         return ""
     return f"<div class='gallery'>{''.join(videos + pictures)}</div>"

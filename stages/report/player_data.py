@@ -12,6 +12,7 @@ the float32 size at a resolution far below what a screen shows.
 from __future__ import annotations
 
 import base64
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +23,7 @@ import numpy as np
 from stages.motion.motion import MOTION_FILE
 from stages.trajectory import TRAJECTORY_FILE, load_trajectory
 
+DATA_FORMAT = "1"  # bump when the data file's layout changes
 SIM_LOG = "sim_log.npz"  # written by the validate stage (docs/validation.md)
 LANE_M = 1.3  # sideways spacing of the figures in the player, m
 PLOT_JOINTS = 6  # joints per robot in the plots: those that move most in the clip
@@ -59,7 +61,17 @@ def angles16(values: np.ndarray) -> dict[str, Any]:
 def write_clip_data(
     path: Path, item: str, tracks: list[RobotTrack], human_dir: Path | None, ctx_dir
 ) -> dict:
-    """Write the data file; return what the page needs to know (robots, frames, fps)."""
+    """Write the data file (unless its inputs are unchanged since it was written); return
+    what the page needs to know (robots, frames, fps)."""
+    sources = [ctx_dir(t.trajectory_stage, item) / TRAJECTORY_FILE for t in tracks]
+    sources += [ctx_dir(s, item) / SIM_LOG for t in tracks for s, _ in t.sim_stages]
+    sources += [human_dir / MOTION_FILE] if human_dir is not None else []
+    stamp = _stamp(sources, tracks)
+    facts_file = path.with_name(f".{path.name}.json")
+    if path.is_file() and facts_file.is_file():
+        old = json.loads(facts_file.read_text())
+        if old.get("stamp") == stamp:
+            return old["facts"]
     trajs = [load_trajectory(ctx_dir(t.trajectory_stage, item) / TRAJECTORY_FILE) for t in tracks]
     fps = trajs[0].fps
     n = max(t.n_frames for t in trajs)
@@ -98,10 +110,22 @@ def write_clip_data(
         figures.append(entry)
         lane += 1
     data = {"item": item, "fps": fps, "frames": n, "human": human, "robots": figures}
+    facts = {"fps": fps, "frames": n, "robots": sorted({t.robot for t in tracks})}
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(f"MF.clip({json.dumps(data, separators=(',', ':'))});\n")
     tmp.replace(path)
-    return {"fps": fps, "frames": n, "robots": sorted({t.robot for t in tracks})}
+    facts_file.write_text(json.dumps({"stamp": stamp, "facts": facts}))
+    return facts
+
+
+def _stamp(sources: list[Path], tracks: list[RobotTrack]) -> str:
+    """What the data file was made from: the inputs' paths, sizes and times (cache entries
+    never change in place), the tracks and this format."""
+    parts = [DATA_FORMAT, repr(tracks)]
+    for p in sources:
+        st = p.resolve().stat() if p.exists() else None
+        parts.append(f"{p.resolve()}:{st.st_size}:{st.st_mtime_ns}" if st else f"{p}:missing")
+    return hashlib.sha256("|".join(parts).encode()).hexdigest()
 
 
 def _pad(q: np.ndarray, n: int) -> np.ndarray:

@@ -61,7 +61,9 @@ def joint_state(
         header=header(ts, t_ns, ""),
         name=list(names),
         position=np.ascontiguousarray(position, dtype=np.float64),
-        velocity=np.zeros(0) if velocity is None else np.ascontiguousarray(velocity, dtype=np.float64),
+        velocity=np.zeros(0)
+        if velocity is None
+        else np.ascontiguousarray(velocity, dtype=np.float64),
         effort=np.zeros(0),
     )
 

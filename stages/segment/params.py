@@ -46,7 +46,9 @@ class SegmentParams(Params):
     """Params of the segment stage."""
 
     features: Literal["spatiotemporal", "quaternion"] = "spatiotemporal"
-    direction: Literal["both", "forward"] = "both"  # both: run forward and on the time-reversed clip
+    direction: Literal["both", "forward"] = (
+        "both"  # both: run forward and on the time-reversed clip
+    )
     standardize: bool = True  # z-score each column over the clip (scale-free PPCA noise)
     tau: float = Field(0.9, gt=0, lt=1)
     T: int = Field(300, ge=10)

@@ -87,7 +87,9 @@ class FrameRenderer:
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         self.cam.azimuth, self.cam.elevation = 160.0, -12.0
         self.cam.distance = 3.2 * max(float(self.m.stat.extent), 0.6) + (1.0 if ghost else 0.0)
-        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0  # no mirrored second render of the scene
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = (
+            0  # no mirrored second render of the scene
+        )
         self.opt = mujoco.MjvOption()
         self.ghost_alpha = float(ghost_alpha)
         self.ghost_rgba = np.array([*ghost_rgb, 1.0], dtype=np.float32)
@@ -217,7 +219,8 @@ def _warn_if_slow(seconds_per_frame: float, n_frames: int, fps: float) -> None:
     if total > SLOW_RENDER_S:
         warnings.warn(
             f"rendering {n_frames} frames at {seconds_per_frame:.2f} s each (software EGL): about"
-            f" {total:.0f} s; lower video_fps (now {fps:g}) or render fewer items", stacklevel=2
+            f" {total:.0f} s; lower video_fps (now {fps:g}) or render fewer items",
+            stacklevel=2,
         )
 
 

@@ -190,7 +190,9 @@ class ValidateStage(Stage):
             from stages.validate.plots import plot_run
 
             files += plot_run(robot, sm, log, ref_log, out_dir)
-        if params.render is True or (isinstance(params.render, list) and inputs.item in params.render):
+        if params.render is True or (
+            isinstance(params.render, list) and inputs.item in params.render
+        ):
             from stages.validate.render import egl_available, render_run
 
             why = egl_available()

@@ -4,7 +4,8 @@ console, and the 3D player advances frames when played. Screenshots are kept und
 outputs/report-screenshots/ of the repository for a human to look at.
 
 The pipeline is small but real: the seed's arm-wave keyframes on Qinglong, simulated in
-MuJoCo, and a truncated BVH whose ingest fails (its row must show the failure)."""
+MuJoCo and previewed (rendered kinematically), and a truncated BVH whose ingest fails (its
+row must show the failure)."""
 
 from __future__ import annotations
 
@@ -28,6 +29,7 @@ stages:
   retarget: {{uses: retarget, input: ingest, params: {{robot: qinglong}}}}
   wave: {{uses: keyframes, params: {{file: {WAVE}, plot: false}}}}
   validate: {{uses: validate, input: [retarget, wave], params: {{mode: free, plots: false, stiffness_floor: 8}}}}
+  preview: {{uses: preview, input: wave, params: {{frames: 3, width: 96, height: 128}}}}
 """
 
 
@@ -94,6 +96,8 @@ def test_clip_page_and_player(report: Path) -> None:
         assert page.get_attribute("#mf-frame", "data-frame") == "120"
         assert page.query_selector(".nounit") is None
         assert page.query_selector_all("#mf-plots .uplot")  # the joint plots were drawn
+        pictures = page.eval_on_selector_all("img", "is => is.map(i => [i.alt, i.naturalWidth])")
+        assert ["preview", 3 * 96] in pictures  # no video: the kinematic preview stands in
         SHOTS.mkdir(parents=True, exist_ok=True)
         page.screenshot(path=str(SHOTS / "clip.png"))
         assert not p.errors and not p.failed_requests, (p.errors, p.failed_requests)
@@ -106,3 +110,25 @@ def test_report_has_no_copies_of_shared_meshes(report: Path) -> None:
     assert pages and all(p.stat().st_size < 200_000 for p in pages)  # trajectories, no meshes
     for licence in ("LICENSE.three", "LICENSE.uplot", "LICENSE.urdf-loader"):
         assert (assets / "vendor" / licence).is_file()
+
+
+def test_zip_bundle_opens_offline(report: Path, tmp_path: Path) -> None:
+    """`runner report --zip` holds the pages and every file they link to, nothing outside."""
+    import re
+    import zipfile
+
+    bundle = tmp_path / "report.zip"
+    cmd = [sys.executable, "-m", "runner.cli", "report", "pipeline.yaml", "--zip", str(bundle)]
+    res = subprocess.run(cmd, cwd=report.parent, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    with zipfile.ZipFile(bundle) as z:
+        z.extractall(tmp_path / "unzipped")
+        names = z.namelist()
+    assert all(n.startswith("outputs/") and ".." not in n for n in names)
+    root = tmp_path / "unzipped" / "outputs"
+    pages = [root / "report" / "index.html", *(root / "report" / "clips").glob("*.html")]
+    for page in pages:
+        for ref in re.findall(r"(?:src|href)=['\"]([^'\"#?]+)", page.read_text()):
+            assert (page.parent / ref).is_file(), (page.name, ref)
+    assert any(n.endswith("preview/arm_wave_qinglong/preview.png") for n in names)
+    assert not any(n.endswith((".npz", ".mcap")) for n in names)  # links only, not the cache

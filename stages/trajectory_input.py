@@ -1,0 +1,47 @@
+"""The input of a stage that reads a robot trajectory: the trajectory of its one input item
+and the robot it is for, with the errors a user can act on.
+
+Shared by the stages that take ``trajectory.npz`` from any trajectory stage (retarget,
+keyframes, a JointState ingest) and have a ``robot`` param ("" = the trajectory's own)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from runner.stage import Inputs
+
+
+def robot_dependencies(robot_param: str, root: Path) -> list[Path]:
+    """What a stage's outputs depend on: the named robot's folder, or every robot folder
+    when the robot is named inside the trajectory."""
+    from stages.robot.config import find_robot_yaml, robots_dir
+
+    if robot_param:
+        ref = root / robot_param if "/" in robot_param else robot_param
+        return [find_robot_yaml(ref).parent]
+    return [robots_dir()]
+
+
+def trajectory_for_robot(
+    inputs: Inputs, robot_param: str, stage: str
+) -> tuple[Any, Any, list[str]]:
+    """``(trajectory in the robot's joint order, robot, joints missing from the trajectory)``."""
+    from runner.errors import StageError
+    from stages.robot import load_robot
+    from stages.trajectory import TRAJECTORY_FILE, conform_to_robot, load_trajectory
+
+    src = inputs.path
+    path = src / TRAJECTORY_FILE if src.is_dir() else src
+    if not path.is_file():
+        raise StageError(
+            f"{path}: no {TRAJECTORY_FILE}; give {stage} a stage that writes robot"
+            " trajectories (retarget, keyframes, a JointState ingest) as its input"
+        )
+    traj = load_trajectory(path)
+    robot_ref = robot_param or traj.robot
+    if not robot_ref:
+        raise StageError(f"{path}: the trajectory names no robot; set params.robot (e.g. qinglong)")
+    robot = load_robot(str(inputs.resolve(robot_ref)) if "/" in robot_ref else robot_ref)
+    traj, missing = conform_to_robot(traj, robot, path)
+    return traj, robot, missing

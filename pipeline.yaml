@@ -21,12 +21,12 @@ stages:
   segment:
     uses: segment
     input: features
-    # the recommended scale-free setting (docs/segmentation.md)
-    params: {T: 240, k: 120, R_ratio: 2.0, labels: datasets/cmu/labels.csv}
+    # defaults: chi2 threshold (quantile 0.9999), 2 s window, 1 s first model (docs/segmentation.md)
+    params: {labels: datasets/cmu/labels.csv}
   segment_baseline:   # Barbič-style raw-quaternion baseline, same detector, for comparison
     uses: segment
     input: features
-    params: {features: quaternion, T: 240, k: 120, R_ratio: 2.0, labels: datasets/cmu/labels.csv}
+    params: {features: quaternion, labels: datasets/cmu/labels.csv}
   score: {uses: score_segments, input: segment}
   score_baseline: {uses: score_segments, input: segment_baseline, params: {name: scores_baseline}}
 

@@ -2,8 +2,8 @@
 
 The recording is CMU 86_01 (ASF/AMC, 4579 frames) repeated, root translation continued,
 to 72 000 frames (600 s). Times FK + features, then segmentation: the seed's single
-forward pass (defaults T 300, k T) and the recommended setting (both directions, T 240,
-k 120), and the quaternion baseline with the same detector. Each segmentation is timed
+forward pass (T 300, k T, absolute R) and the defaults (both directions, 2 s window, 1 s
+first model, chi2 threshold), and the quaternion baseline with the same detector. Each segmentation is timed
 ``--repeat`` times and the median is reported (the machine is shared). Prints a table and
 a JSON line; the target (features + recommended segmentation) is < 10 s.
 
@@ -58,10 +58,13 @@ def main() -> None:
     f = compute_features(m)
     t_feat = time.perf_counter() - t0
     rows.append(("features (FK, COM, gait, 69-dim)", t_feat, ""))
-    rec = {"T": 240, "k": 120, "R_ratio": 2.0}
+    rec: dict = {}  # the defaults: chi2, 2 s window, 1 s first model, both directions
+    seed = {"T": 300, "k": 300, "l": 10, "threshold": "absolute", "standardize": False}
     configs = {
-        "segment seed, forward only (T 300, k T)": SegmentParams(plot=False, direction="forward"),
-        "segment recommended, both (T 240, k 120)": SegmentParams(plot=False, **rec),
+        "segment seed, forward only (T 300, k T)": SegmentParams(
+            plot=False, direction="forward", **seed
+        ),
+        "segment defaults, both (2 s window, 1 s model)": SegmentParams(plot=False, **rec),
         "segment recommended, forward only": SegmentParams(plot=False, direction="forward", **rec),
         "segment quaternion baseline, both": SegmentParams(
             plot=False, features="quaternion", **rec

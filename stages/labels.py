@@ -92,6 +92,21 @@ def item_truth(
     return true_cuts_s(segs, label_fps, first)
 
 
+def item_spans(
+    info: dict, segs: list[LabelSegment], label_fps: float, label_first_frame: int | None
+) -> list[tuple[float, float]]:
+    """True segments [start, end) (s from motion frame 0) of one item, as :func:`item_truth`."""
+    first = source_frame_of_first(info) if label_first_frame is None else label_first_frame
+    return true_spans_s(segs, label_fps, first)
+
+
+def detected_accuracy(cuts_s: list[float], truth: list[tuple[float, float]]) -> float:
+    """ACA frame accuracy of detected cuts over the labelled range of ``truth``."""
+    if not truth:
+        return 0.0
+    return frame_accuracy(segment_spans(cuts_s, truth[0][0], truth[-1][1]), truth)
+
+
 # ---------------------------------------------------------------- matching cuts
 # One-to-one matching of detected and true cut times within a tolerance.
 #
@@ -130,3 +145,43 @@ def match_cuts(detected_s: list[float], true_s: list[float], tolerance_s: float)
     rows, cols = linear_sum_assignment(cost)
     pairs = [(float(d[i]), float(t[j])) for i, j in zip(rows, cols) if ok[i, j]]
     return Match(len(pairs), len(d), len(t), sorted(pairs))
+
+
+# ---------------------------------------------------------------- frame accuracy
+# ACA-style accuracy (Zhou, De la Torre & Hodgins, "Aligned cluster analysis", 2008/2013):
+# detected segments are matched one-to-one to true segments so that the matched pairs
+# overlap in the most frames (Hungarian algorithm on the overlap matrix); the accuracy is
+# that overlap over the labelled frames. With every segment its own cluster this scores
+# where the boundaries are, frame by frame: a cut 0.3 s late costs 0.3 s of frames, a
+# missing cut costs the whole shorter segment, an extra cut the smaller piece.
+
+
+def segment_spans(cuts_s: list[float], start_s: float, end_s: float) -> list[tuple[float, float]]:
+    """The segments [a, b) between ``start_s`` and ``end_s`` cut at ``cuts_s`` (s)."""
+    inner = sorted(c for c in cuts_s if start_s < c < end_s)
+    bounds = [start_s, *inner, end_s]
+    return list(zip(bounds[:-1], bounds[1:]))
+
+
+def frame_accuracy(detected: list[tuple[float, float]], truth: list[tuple[float, float]]) -> float:
+    """Share of the labelled time covered by one-to-one matched (detected, true) segments."""
+    from scipy.optimize import linear_sum_assignment
+
+    total = sum(b - a for a, b in truth)
+    if total <= 0 or not detected:
+        return 0.0
+    overlap = np.array(
+        [[max(0.0, min(b, tb) - max(a, ta)) for ta, tb in truth] for a, b in detected]
+    )
+    rows, cols = linear_sum_assignment(overlap, maximize=True)
+    return float(overlap[rows, cols].sum() / total)
+
+
+def true_spans_s(
+    segs: list[LabelSegment], label_fps: float, first_frame: int
+) -> list[tuple[float, float]]:
+    """Labelled segments as [start, end) times (s from motion frame 0)."""
+    return [
+        ((s.start_frame - first_frame) / label_fps, (s.end_frame + 1 - first_frame) / label_fps)
+        for s in segs
+    ]

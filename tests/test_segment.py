@@ -14,12 +14,12 @@ from stages.feature_matrix import FeatureMatrix
 from stages.labels import match_cuts, read_labels, source_frame_of_first, true_cuts_s
 from stages.segment.barbic import PeakTracker, merge_cuts, segment_both, segment_ppca
 from stages.segment.params import SegmentParams
-from stages.segment.ppca import RunningStats, ppca_precision, window_mahalanobis
+from stages.segment.ppca import RunningStats, ppca_parts, ppca_precision, window_mahalanobis
 from stages.segment.run import segment_matrix, segments_table
 
 ROOT = Path(__file__).resolve().parents[1]
 CMU = ROOT / "datasets/cmu"
-RECOMMENDED = {"T": 240, "k": 120, "R_ratio": 2.0}
+RECOMMENDED: dict = {}  # the defaults: chi2 quantile 0.9999, 2 s window, 1 s first model
 
 
 def test_ppca_precision_is_the_inverse_of_the_tipping_bishop_covariance():
@@ -129,6 +129,45 @@ def test_frame_counts_are_durations_at_other_fps():
     assert seg.frames == {"T": 120, "k": 60, "l": 5}
 
 
+def test_seed_frame_counts_override_the_seconds():
+    p = SegmentParams(plot=False, T=300, k=300, l=10)
+    assert p.frames(120.0) == {"T": 300, "k": 300, "l": 10}
+    assert p.frames(30.0) == {"T": 75, "k": 75, "l": 2}  # 2.5 s, 2.5 s, 1/12 s at 30 fps
+
+
+def test_chi2_threshold_follows_the_discarded_dimensions():
+    """R = chi2.ppf(q, nu) / nu: a tighter distribution (more dims) gives a lower ratio."""
+    from scipy.stats import chi2
+
+    from stages.segment.barbic import chi2_ratio
+
+    assert chi2_ratio(0.9999, 49) == pytest.approx(chi2.ppf(0.9999, 49) / 49)
+    assert chi2_ratio(0.9999, 200) < chi2_ratio(0.9999, 49) < chi2_ratio(0.9999, 10)
+    assert chi2_ratio(0.999, 49) < chi2_ratio(0.9999, 49)
+    # the residual H of frames the model describes sits at its mean, nu: ratio ~ 1
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(20000, 12)) * np.r_[10.0, 8.0, 6.0, np.ones(9)]
+    stats = RunningStats(12)
+    stats.add(x)
+    _, residual, s = ppca_parts(stats.covariance(), 0.5)
+    h = window_mahalanobis(stats, stats.mean(), residual)
+    assert h / (12 - s) == pytest.approx(1.0, abs=0.02)
+
+
+def test_frame_accuracy_matches_segments_one_to_one():
+    from stages.labels import detected_accuracy, frame_accuracy, segment_spans
+
+    truth = [(0.0, 4.0), (4.0, 10.0)]
+    assert detected_accuracy([4.0], truth) == 1.0
+    assert detected_accuracy([5.0], truth) == pytest.approx(9.0 / 10.0)  # 1 s on the wrong side
+    assert detected_accuracy([], truth) == pytest.approx(6.0 / 10.0)  # one segment: the longer
+    # an extra cut splits a true segment: only its larger piece can match
+    assert detected_accuracy([4.0, 6.0], truth) == pytest.approx(8.0 / 10.0)
+    assert segment_spans([4.0, 12.0], 0.0, 10.0) == truth
+    # one-to-one: two detected segments cannot both claim the same true one
+    assert frame_accuracy([(0.0, 5.0), (5.0, 10.0)], [(0.0, 10.0)]) == 0.5
+
+
 def test_segments_table_covers_clip_without_gaps():
     rows = segments_table([100, 250], 400)
     assert rows == [(0, 99), (100, 249), (250, 399)]
@@ -210,6 +249,7 @@ def test_cmu_recordings_precision_recall_beat_quaternion_baseline(cmu_features, 
         r = ours["report"]["items"][item]
         assert r["precision"] >= 0.9 and r["recall"] >= 0.9, (item, r)
     assert po["precision"] > pb["precision"] and po["recall"] > pb["recall"], (po, pb)
+    assert po["frame_accuracy"] >= 0.9 and po["frame_accuracy"] > pb["frame_accuracy"], (po, pb)
     # the seed's single forward pass is kept: it misses 13_30's cut at 1.8 s (k + T = 3 s)
     fwd = _segment_and_score(cmu_features, tmp_path / "fwd", direction="forward", **RECOMMENDED)
     r = fwd["report"]["items"]["13_30"]
@@ -230,7 +270,7 @@ def test_sweep_writes_the_seed_table3(cmu_features, tmp_path: Path):
 
     p = SegmentSweepStage.Params(
         labels=str(CMU / "labels.csv"), R_values=[2.0], tau_values=[0.9], T_values=[240],
-        k_values=[120], segment=SegmentParams(plot=False),
+        k_values=[120], segment=SegmentParams(plot=False, threshold="ratio"),
     )  # fmt: skip
     SegmentSweepStage().run(Inputs(item="sweep", paths=cmu_features), p, tmp_path)
     rows = (tmp_path / "sweep.csv").read_text().splitlines()

@@ -259,3 +259,62 @@ def test_runner_pipeline_end_to_end(tmp_path: Path):
     rows = _rows(out / "wave/seq")
     assert [r["source_item"] for r in rows] == ["86_01", "13_30"]
     assert (out / "arm/arm_wave_qinglong/trajectory.npz").exists()
+
+
+# --- motion graphs over any set of clips ----------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def ordinary(tmp_path_factory):
+    """Whole clips as a user gives them: CMU walk and hop (one skeleton), the Bandai wave."""
+    from stages.ingest.stage import IngestStage
+
+    base = tmp_path_factory.mktemp("ordinary")
+    files = {
+        "131_01": (ROOT / "datasets/cmu/bvh/131_01.bvh", {"drop_tpose": True}),
+        "131_03": (ROOT / "datasets/cmu/bvh/131_03.bvh", {"drop_tpose": True}),
+        "bandai": (ROOT / "datasets/bandai/dataset-2_wave-left-hand_normal_001.bvh", {}),
+    }
+    out = {}
+    for item, (path, params) in files.items():
+        d = base / item
+        d.mkdir()
+        IngestStage().run(Inputs(item, {item: path}, root=ROOT), IngestStage.Params(**params), d)
+        out[item] = d
+    return out
+
+
+def _random(paths: dict[str, Path], tmp_path: Path, **params) -> dict:
+    from stages.synthesis.stage import SynthesizeStage
+
+    SynthesizeStage().run(
+        Inputs("synth", paths, root=ROOT),
+        SynthesizeStage.Params(mode="random", seconds=20, seed=7, plot=False, **params),
+        tmp_path,
+    )
+    return json.loads((tmp_path / "metrics.json").read_text())
+
+
+def test_random_walk_over_ordinary_clips_of_two_skeletons(ordinary, tmp_path):
+    """CMU walk + hop + the Bandai wave: the two CMU clips are joined (adaptive threshold,
+    transitions within and between clips), the Bandai clip of another skeleton is named."""
+    with pytest.warns(UserWarning, match="clips not joined to the graph: bandai"):
+        m = _random(ordinary, tmp_path)
+    assert m["seconds"] == pytest.approx(20.0, abs=0.05)
+    assert set(m["sources_used"]) == {"131_01", "131_03"}
+    assert m["clips_not_joined"] == ["bandai"]
+    assert m["threshold_quantile"] is not None and m["n_candidate_transitions"] > 10
+    assert m["transition_accel_ratio_max"] <= 1.5 and m["root_jump_max_m"] <= 0.01
+    assert load_motion(tmp_path).n_frames == round(20 * 120)
+
+
+def test_one_clip_loops_through_its_own_transitions(ordinary, tmp_path):
+    m = _random({"bandai": ordinary["bandai"]}, tmp_path)
+    assert m["n_transitions"] >= 2 and {t["from"] for t in m["transitions"]} == {"bandai"}
+    assert m["transition_accel_ratio_max"] <= 1.5 and m["root_jump_max_m"] <= 0.01
+
+
+def test_clips_that_cannot_be_joined_are_named(ordinary, tmp_path):
+    """An absolute threshold below every candidate: the error names the clips and the fix."""
+    with pytest.raises(StageError, match=r"clips 131_01, 131_03 could not be joined into a cycle"):
+        _random({k: ordinary[k] for k in ("131_01", "131_03")}, tmp_path, threshold=1e-6)

@@ -11,6 +11,7 @@ if TYPE_CHECKING:
     from stages.features.compute import Features
     from stages.features.gait import GaitCycle
 
+
 def write_features_csv(path: Path, f: Features) -> None:
     """frame, time_s, support, then the 69 named columns (one row per frame)."""
     n = len(f.vector)

@@ -1,4 +1,5 @@
-"""The ``score_segments`` stage: precision / recall of cuts against labels (seed Table 4).
+"""The ``score_segments`` stage: precision / recall of cuts against labels (seed Table 4)
+and the ACA-style frame accuracy (:func:`stages.labels.frame_accuracy`).
 
 A gather over a segment stage: one task sees every item's ``segment.json`` and reads the
 labels file named in params (default ``datasets/cmu/labels.csv``, resolved against the
@@ -43,12 +44,13 @@ class ScoreSegmentsStage(Stage):
         return [root / params.labels]
 
     def run(self, inputs: Inputs, params: ScoreParams, out_dir: Path) -> None:
-        from stages.labels import item_truth, match_cuts, read_labels
+        from stages.labels import detected_accuracy, item_spans, item_truth, match_cuts, read_labels
 
         path = inputs.resolve(params.labels)
         labels = read_labels(path)
         rows, match_rows, report = [], [], {"items": {}, "tolerance_s": params.tolerance_s}
         pooled = [0, 0, 0]
+        acc_time = [0.0, 0.0]  # matched labelled seconds, labelled seconds
         for item, folder in sorted(inputs.paths.items()):
             meta_path = Path(folder) / "segment.json"
             if not meta_path.exists():
@@ -62,11 +64,15 @@ class ScoreSegmentsStage(Stage):
             detected = [c / meta["fps"] for c in meta["cuts"]]
             truth = item_truth(meta, labels[item], params.label_fps, params.label_first_frame)
             m = match_cuts(detected, truth, params.tolerance_s)
+            spans = item_spans(meta, labels[item], params.label_fps, params.label_first_frame)
+            acc = detected_accuracy(detected, spans)
+            labelled_s = sum(b - a for a, b in spans)
+            acc_time = [acc_time[0] + acc * labelled_s, acc_time[1] + labelled_s]
             pooled = [pooled[0] + m.correct, pooled[1] + m.detected, pooled[2] + m.manual]
-            rows.append((item, m.correct, m.detected, m.manual, m.precision, m.recall))
+            rows.append((item, m.correct, m.detected, m.manual, m.precision, m.recall, acc))
             report["items"][item] = {
                 "labelled": True, "A": m.correct, "Q": m.detected, "M": m.manual,
-                "precision": m.precision, "recall": m.recall,
+                "precision": m.precision, "recall": m.recall, "frame_accuracy": acc,
                 "detected_s": detected, "true_s": truth,
             }  # fmt: skip
             paired_d = {d: t for d, t in m.pairs}
@@ -80,10 +86,13 @@ class ScoreSegmentsStage(Stage):
         a, q, mm = pooled
         prec = a / q if q else float(mm == 0)
         rec = a / mm if mm else 1.0
-        report["pooled"] = {"A": a, "Q": q, "M": mm, "precision": prec, "recall": rec}
-        lines = ["item,A,Q,M,precision,recall"]
-        lines += [f"{r[0]},{r[1]},{r[2]},{r[3]},{r[4]:.4f},{r[5]:.4f}" for r in rows]
-        lines.append(f"pooled,{a},{q},{mm},{prec:.4f},{rec:.4f}")
+        acc = acc_time[0] / acc_time[1] if acc_time[1] else 0.0
+        report["pooled"] = {
+            "A": a, "Q": q, "M": mm, "precision": prec, "recall": rec, "frame_accuracy": acc,
+        }  # fmt: skip
+        lines = ["item,A,Q,M,precision,recall,frame_accuracy"]
+        lines += [f"{r[0]},{r[1]},{r[2]},{r[3]},{r[4]:.4f},{r[5]:.4f},{r[6]:.4f}" for r in rows]
+        lines.append(f"pooled,{a},{q},{mm},{prec:.4f},{rec:.4f},{acc:.4f}")
         (out_dir / "scores.csv").write_text("\n".join(lines) + "\n")
 
         def fmt(v: float | None) -> str:

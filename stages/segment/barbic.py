@@ -11,9 +11,19 @@ cut and k = s + k0, and repeats.
 A peak is confirmed when H has risen from its lowest value since the restart (the
 valley) and fallen back after the peak, both by the threshold:
     * ``mode="absolute"`` (the seed): H_peak - H_valley >= R and H_peak - H_now >= R.
-    * ``mode="ratio"`` (scale-free, recommended): H_peak / H_valley >= R and
-      H_peak / H_now >= R. Multiplying every feature (or H) by a constant leaves the
-      ratios unchanged, so one R serves any units, any feature set and any dimension.
+    * ``mode="ratio"`` (scale-free): H_peak / H_valley >= R and H_peak / H_now >= R.
+      Multiplying every feature (or H) by a constant leaves the ratios unchanged, so one R
+      serves any units and any feature set.
+    * ``mode="chi2"`` (scale-free, the default): H is the *residual* distance, off the
+      PPCA subspace over the noise variance, which for frames of the modelled behaviour is
+      chi-square with nu = D - s degrees of freedom (s kept components). The ratio test
+      above is used with R = chi2.ppf(q, nu) / nu: the window's mean residual must rise
+      from the valley (and fall after the peak) by as much as the q-quantile of one
+      model frame exceeds its mean. One frame, not a mean of T: mocap frames 1/120 s apart
+      are so correlated that a window carries about one frame's worth of independent
+      evidence, and the single-frame quantile is the conservative end of that. R follows
+      the dimension of the features and of the model (more discarded dimensions: a
+      tighter distribution, a lower R); ``threshold`` is the quantile q.
 The fall is tested against the valley *before* a new low replaces it: a drop straight
 below the old valley is the clearest fall there is.
 
@@ -26,11 +36,22 @@ the two cut sets (:func:`merge_cuts`).
 
 from __future__ import annotations
 
+from functools import cache
 from typing import NamedTuple
 
 import numpy as np
 
-from stages.segment.ppca import RunningStats, ppca_precision, window_mahalanobis
+from stages.segment.ppca import RunningStats, ppca_parts, window_mahalanobis
+
+MODES = ("chi2", "ratio", "absolute")
+
+
+@cache
+def chi2_ratio(quantile: float, dof: int) -> float:
+    """chi2.ppf(quantile, dof) / dof: how far one chi-square draw exceeds its mean."""
+    from scipy.stats import chi2
+
+    return float(chi2.ppf(quantile, max(dof, 1)) / max(dof, 1))
 
 
 class Trace(NamedTuple):
@@ -60,12 +81,13 @@ def segment_ppca(
         window: T, frames in the evaluated window.
         k0: frames in the first model after a (re)start (the seed's k = T).
         step: frames between evaluated k (the seed's l).
-        threshold: R (difference in "absolute" mode, factor > 1 in "ratio" mode).
+        threshold: R (difference in "absolute" mode, factor > 1 in "ratio" mode, the
+            quantile q in (0, 1) in "chi2" mode).
         min_window: at the clip's end the window may shrink down to this many frames
             (None: it never shrinks, the seed's rule; then nothing is cut in the last T).
     """
-    if mode not in ("absolute", "ratio"):
-        raise ValueError(f"unknown threshold mode {mode!r}; use 'absolute' or 'ratio'")
+    if mode not in MODES:
+        raise ValueError(f"unknown threshold mode {mode!r}; use one of {', '.join(MODES)}")
     n, d = x.shape
     mw = window if min_window is None else min(min_window, window)
     cuts: list[int] = []
@@ -79,11 +101,15 @@ def segment_ppca(
         model.add(x[s : s + k0])
         k = s + k0
         win.add(x[k : min(k + window, n)])
-        tracker = PeakTracker(threshold, mode)
+        tracker = PeakTracker(threshold, "absolute" if mode == "absolute" else "ratio")
         cut = -1
         while True:
-            prec, dim = ppca_precision(model.covariance(), tau)
-            h = window_mahalanobis(win, model.mean(), prec)
+            principal, residual, dim = ppca_parts(model.covariance(), tau)
+            if mode == "chi2":
+                h = window_mahalanobis(win, model.mean(), residual)
+                tracker.r = chi2_ratio(threshold, d - dim)
+            else:
+                h = window_mahalanobis(win, model.mean(), principal + residual)
             ks.append(k)
             hs.append(h)
             starts.append(s)

@@ -35,19 +35,12 @@ def prepare(data: np.ndarray, standardize: bool) -> tuple[np.ndarray, int]:
     return x, int(keep.sum())
 
 
-def frames_at(value: int, fps: float, seed_fps: float) -> int:
-    """A frame count given at ``seed_fps`` expressed at ``fps`` (same duration)."""
-    return max(1, int(round(value * fps / seed_fps)))
-
-
 def segment_matrix(fm: FeatureMatrix, p: SegmentParams) -> Segmentation:
     """Run the online PPCA segmentation of :mod:`stages.segment.barbic` on one clip."""
     x, used = prepare(fm.data, p.standardize)
-    window = frames_at(p.T, fm.fps, p.seed_fps)
-    k0 = frames_at(p.k if p.k is not None else p.T, fm.fps, p.seed_fps)
-    step = frames_at(p.l, fm.fps, p.seed_fps)
-    r = p.R_ratio if p.threshold == "ratio" else p.R
-    frames = {"T": window, "k": k0, "l": step}
+    frames = p.frames(fm.fps)
+    window, k0, step = frames["T"], frames["k"], frames["l"]
+    r = p.detector_value()
     if p.direction == "forward":
         cuts, trace = segment_ppca(x, p.tau, window, k0, step, r, p.threshold)
         return Segmentation(fm.fps, len(x), cuts, trace, frames, used)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import itertools
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, ValidationError
 
 from runner.errors import StageError
 from runner.stage import Inputs, Params, Stage
@@ -29,11 +29,12 @@ class SweepParams(Params):
     tolerance_s: float = Field(0.5, gt=0)
     label_fps: float = Field(120.0, gt=0)
     label_first_frame: int | None = None
-    segment: SegmentParams = SegmentParams(plot=False)
-    R_values: list[float] = [1.5, 2.0, 2.5, 3.0]  # R_ratio or R, per segment.threshold
+    # the other segment params; R_values are read per its threshold mode (R_ratio, R, quantile)
+    segment: SegmentParams = SegmentParams(plot=False, threshold="ratio")
+    R_values: list[float] = [1.5, 2.0, 2.5, 3.0]  # R_ratio, R or quantile, per segment.threshold
     tau_values: list[float] = [0.8, 0.9, 0.95]
     T_values: list[int] = [210, 240, 270]
-    k_values: list[int | None] = [90, 120, 150]  # None: k = T
+    k_values: list[int | None] = [90, 120, 150]  # None: k = T (the seed's)
     l_values: list[int] = [10]
 
 
@@ -78,11 +79,19 @@ class SegmentSweepStage(Stage):
         )  # fmt: skip
         for r, tau, t, k, l in grid:
             change = {"tau": tau, "T": t, "k": k, "l": l, "plot": False}
-            change["R_ratio" if mode == "ratio" else "R"] = r
-            p = params.segment.model_copy(update=change)
+            change[{"chi2": "quantile", "ratio": "R_ratio", "absolute": "R"}[mode]] = r
+            change["k"] = k if k is not None else t
+            try:
+                p = SegmentParams(**{**params.segment.model_dump(), **change})
+            except ValidationError as exc:
+                first = exc.errors()[0]
+                raise StageError(
+                    f"segment_sweep.params: grid point {change} is not a valid segment setting:"
+                    f" {'.'.join(map(str, first['loc']))}: {first['msg']}"
+                ) from None
             a = q = m = 0
             worst_p = worst_r = 1.0
-            key = f"{p.features},{p.direction},{mode},{r:g},{tau:g},{t},{k or t},{l}"
+            key = f"{p.features},{p.direction},{mode},{r:g},{tau:g},{t},{p.k},{l}"
             for item, (fm, truth) in clips.items():
                 seg = segment_matrix(fm, p)
                 res = match_cuts([c / fm.fps for c in seg.cuts], truth, params.tolerance_s)

@@ -46,7 +46,7 @@ class Node(NamedTuple):
     item: str
     start: int
     end: int
-    label: str  # the segment label (seg<i>) or "clip"
+    label: str  # the segment label (seg<i>) or clip<i> (a piece of a clip without segments)
     behaviour: str  # from a labels file, "" when none
 
     @property
@@ -84,11 +84,40 @@ class GraphParams(NamedTuple):
 
 def skeleton_key(m: Motion) -> tuple:
     """Nodes can be joined only when joint names, parents, offsets (to 0.1 mm) and frame
-    rate (to 0.01 fps) agree."""
+    rate (to 0.01 fps) agree (:func:`common_skeleton` makes offsets agree)."""
     return (
         m.joint_names, tuple(m.parents.tolist()), tuple(np.round(m.offsets, 4).ravel().tolist()),
         round(m.fps, 2),
     )  # fmt: skip
+
+
+def topology_key(m: Motion) -> tuple:
+    """Joint names, parents and frame rate: what must agree before bone lengths can."""
+    return (m.joint_names, tuple(m.parents.tolist()), round(m.fps, 2))
+
+
+def rest_hip_height(m: Motion) -> float:
+    """Height of the root above the lowest joint in the rest pose (all rotations identity)."""
+    pos = np.zeros((len(m.parents), 3))
+    for j, p in enumerate(m.parents.tolist()):
+        pos[j] = m.offsets[j] if p < 0 else pos[p] + m.offsets[j]
+    return float(pos[0, 2] - pos[:, 2].min())
+
+
+def common_skeleton(motions: dict[str, Motion]) -> dict[str, Motion]:
+    """Clips with the same joints but other bone lengths (other performers) put on the
+    skeleton of the first such clip: local rotations kept, root translation scaled by the
+    ratio of rest hip heights, so steps and the pelvis height match the new legs."""
+    ref: dict[tuple, Motion] = {}
+    out = {}
+    for item, m in motions.items():
+        base = ref.setdefault(topology_key(m), m)
+        if base is m or np.allclose(base.offsets, m.offsets, atol=1e-4):
+            out[item] = m
+            continue
+        scale = rest_hip_height(base) / max(rest_hip_height(m), 1e-9)
+        out[item] = m.replace(offsets=base.offsets.copy(), root_pos=m.root_pos * scale)
+    return out
 
 
 def entry_range(n: Node, w: int, search: int) -> np.ndarray:
@@ -173,6 +202,7 @@ class MotionGraph:
             n.id: self._calm(n, "exit", exit_range(n, w, p.search_frames), peak) for n in nodes
         }
         self._cache: dict[tuple[int, str], np.ndarray] = {}
+        self._minima: dict[tuple[int, int, str], list[Edge]] = {}
 
     def _window_peak(self, m: Motion) -> np.ndarray:
         """(T,) peak acceleration ratio of the window starting at each frame (and 2 frames
@@ -214,6 +244,13 @@ class MotionGraph:
             self._cache[key] = self._desc[node.item].windows(frames, self._offsets, self.p.distance)
         return self._cache[key]
 
+    def _distances(self, a: Node, b: Node) -> np.ndarray:
+        """(exit candidates of A, entry candidates of B) window distances."""
+        return window_distance(
+            self._windows(a, "exit"), self._windows(b, "entry"), self.p.distance,
+            self._weights[a.item],
+        )  # fmt: skip
+
     def best(self, a: Node, b: Node) -> Edge:
         """The best transition A -> B (natural when B follows A), whatever its cost."""
         key = (a.id, b.id)
@@ -221,35 +258,62 @@ class MotionGraph:
             if self.natural(a, b):
                 self._best[key] = Edge(a.id, b.id, a.end + 1, b.start, 0.0, True)
             else:
-                d = window_distance(
-                    self._windows(a, "exit"), self._windows(b, "entry"), self.p.distance,
-                    self._weights[a.item],
-                )  # fmt: skip
+                d = self._distances(a, b)
                 i, j = np.unravel_index(int(np.argmin(d)), d.shape)
-                self._best[key] = Edge(
-                    a.id,
-                    b.id,
-                    int(self._exit[a.id][i]),
-                    int(self._entry[b.id][j]),
-                    float(d[i, j]),
-                    False,
-                )
+                self._best[key] = self._edge(a, b, i, j, float(d[i, j]))
         return self._best[key]
 
-    def edges(self, threshold: float) -> list[Edge]:
-        """Natural edges plus every best transition with cost <= ``threshold``."""
+    def _edge(self, a: Node, b: Node, i: int, j: int, cost: float) -> Edge:
+        return Edge(a.id, b.id, int(self._exit[a.id][i]), int(self._entry[b.id][j]), cost, False)
+
+    def candidates(self, a: Node, b: Node, allow_rough: bool = False) -> list[Edge]:
+        """Every blended transition A -> B at a local minimum of the distance matrix
+        (Kovar et al.: a frame pair no neighbouring pair beats), cheapest first. A == B is
+        a loop within one node (a walk cycle transitions to itself)."""
+        from scipy.ndimage import minimum_filter
+
+        if self.natural(a, b):
+            return []
+        if not allow_rough and ((a.id, "exit") in self.rough or (b.id, "entry") in self.rough):
+            return []
+        key = (a.id, b.id, "minima")
+        if key not in self._minima:
+            d = self._distances(a, b)
+            if d.size == 0:
+                self._minima[key] = []
+            else:
+                is_min = d <= minimum_filter(d, size=3, mode="nearest")
+                ii, jj = np.nonzero(is_min)
+                order = np.argsort(d[ii, jj], kind="stable")
+                self._minima[key] = [
+                    self._edge(a, b, int(ii[k]), int(jj[k]), float(d[ii[k], jj[k]])) for k in order
+                ]
+        return self._minima[key]
+
+    def local_minima_costs(self) -> np.ndarray:
+        """Costs of every candidate transition between compatible nodes (for the
+        adaptive threshold)."""
+        costs = [
+            e.cost
+            for a in self.nodes
+            for b in self.nodes
+            if self.compatible(a, b)
+            for e in self.candidates(a, b, allow_rough=True)
+        ]
+        return np.asarray(costs, dtype=float)
+
+    def edges(self, threshold: float, allow_rough: bool = False) -> list[Edge]:
+        """Natural edges plus every candidate transition with cost <= ``threshold``
+        (through rough windows too when ``allow_rough``)."""
         out = []
         for a in self.nodes:
             for b in self.nodes:
                 if not self.compatible(a, b):
                     continue
-                if not self.natural(a, b) and (
-                    (a.id, "exit") in self.rough or (b.id, "entry") in self.rough
-                ):
+                if self.natural(a, b):
+                    out.append(self.best(a, b))
                     continue
-                e = self.best(a, b)
-                if e.natural or e.cost <= threshold:
-                    out.append(e)
+                out += [e for e in self.candidates(a, b, allow_rough) if e.cost <= threshold]
         return out
 
 

@@ -100,8 +100,11 @@ def make_nodes(
     segments: dict[str, list[tuple[int, int, str]]] | None,
     min_frames: dict[str, int],
     behaviours: dict[str, list[tuple[int, int, str]]],
+    chunk_frames: dict[str, int],
 ) -> tuple[list[Node], list[str]]:
-    """Nodes (segments, short ones merged into the previous, or whole clips) and warnings."""
+    """Nodes and warnings: segments (short ones merged into the previous), or, for a clip
+    without segments, pieces of ``chunk_frames`` (the last one takes the remainder) joined
+    by natural edges, so that transitions can leave and enter it all along."""
     nodes: list[Node] = []
     warnings = []
     for item, m in motions.items():
@@ -109,7 +112,7 @@ def make_nodes(
         if spans is None:
             if segments is not None:
                 warnings.append(f"{item}: no segments; used as one node")
-            spans = [(0, m.n_frames - 1, "clip")]
+            spans = clip_pieces(m.n_frames, chunk_frames[item])
         merged: list[list] = []
         for s, e, lab in spans:
             s, e = max(s, 0), min(e, m.n_frames - 1)
@@ -129,6 +132,13 @@ def make_nodes(
                 Node(len(nodes), item, s, e, lab, _dominant(behaviours.get(item, []), s, e))
             )
     return nodes, warnings
+
+
+def clip_pieces(n_frames: int, chunk: int) -> list[tuple[int, int, str]]:
+    """A clip cut into ``chunk``-frame pieces named ``clip<i>`` (the last takes the rest)."""
+    starts = list(range(0, max(n_frames - chunk, 0) + 1, chunk)) or [0]
+    ends = [s - 1 for s in starts[1:]] + [n_frames - 1]
+    return [(s, e, f"clip{i}") for i, (s, e) in enumerate(zip(starts, ends))]
 
 
 def _dominant(spans: list[tuple[int, int, str]], s: int, e: int) -> str:

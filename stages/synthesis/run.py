@@ -16,7 +16,13 @@ from stages.motion.contacts import ContactParams, foot_contacts
 from stages.motion.skeleton import SkeletonError, SkeletonMap, map_skeleton
 from stages.synthesis import smoothness
 from stages.synthesis.assemble import Assembled, assemble, lock_feet
-from stages.synthesis.graph import GraphParams, MotionGraph, largest_strong_component
+from stages.synthesis.graph import (
+    GraphParams,
+    MotionGraph,
+    common_skeleton,
+    largest_strong_component,
+    topology_key,
+)
 from stages.synthesis.nodes import behaviour_spans, load_inputs, make_nodes
 from stages.synthesis.plan import random_walk, resolve_entry, sequence_plan
 
@@ -24,7 +30,9 @@ PLOT_LANDMARKS = ("l_shoulder", "l_elbow", "l_knee", "r_shoulder", "r_elbow", "r
 
 
 def synthesize(inputs: Inputs, params, out_dir: Path) -> None:
-    motions, segments = load_inputs(inputs)
+    loaded, segments = load_inputs(inputs)
+    motions = common_skeleton(loaded)
+    rescaled = sorted(i for i in motions if motions[i] is not loaded[i])
     items = list(motions)
     fps_any = next(iter(motions.values())).fps
     w = max(int(round(params.blend_s * fps_any)), 2)
@@ -42,7 +50,8 @@ def synthesize(inputs: Inputs, params, out_dir: Path) -> None:
         raise StageError(
             f"synthesize.params.joint_weights: no joint {bad[0]!r} in any clip; joints: {', '.join(sorted(names))}"
         )
-    nodes, notes = make_nodes(motions, segments, min_frames, behaviours)
+    chunk = {i: max(int(round(params.node_s * m.fps)), min_frames[i]) for i, m in motions.items()}
+    nodes, notes = make_nodes(motions, segments, min_frames, behaviours, chunk)
     if not nodes:
         raise StageError(
             f"synthesize: no clip is longer than min_node_s / 2 blend windows ({min_frames} frames)"
@@ -53,18 +62,61 @@ def synthesize(inputs: Inputs, params, out_dir: Path) -> None:
         smoothness.smooth_frames(params.smooth_s, fps_any),
     )  # fmt: skip
     graph = MotionGraph(motions, nodes, gp)
-    threshold = params.threshold or {"joint_angle": 0.3, "point_cloud": 0.12}[params.distance]
-    info: dict = {"n_nodes": len(nodes), "threshold": threshold}
+    minima = graph.local_minima_costs()
+    if params.threshold is not None:
+        threshold, quantile = params.threshold, None
+    else:
+        quantile = params.threshold_quantile
+        threshold = float(np.quantile(minima, quantile)) if len(minima) else 0.0
+    info: dict = {
+        "n_nodes": len(nodes), "threshold": threshold, "threshold_quantile": quantile,
+        "n_candidate_transitions": int(len(minima)), "rescaled_to_common_skeleton": rescaled,
+    }  # fmt: skip
     if params.mode == "random":
         edges = graph.edges(threshold)
         kept, kept_edges = largest_strong_component(nodes, edges)
+        rough = False
+        while not kept:
+            # fallbacks, recorded: first blend through rough windows too, then (adaptive
+            # threshold only) the next quantile half-way to all local minima
+            if not rough:
+                rough = True
+                notes.append("no cycle through calm windows; windows with impacts allowed")
+            elif quantile is not None and quantile < 1.0 and len(minima):
+                quantile = min(1.0, quantile + max((1.0 - quantile) / 2, 0.05))
+                threshold = float(np.quantile(minima, quantile))
+                notes.append(f"no cycle at the threshold quantile; raised to {quantile:g}")
+            else:
+                break
+            edges = graph.edges(threshold, allow_rough=rough)
+            kept, kept_edges = largest_strong_component(nodes, edges)
+        # adaptive threshold: raise it (up to join_quantile) while clips of the walk's
+        # skeleton are still outside the component, so every clip given is used
+        while kept and quantile is not None and quantile < params.join_quantile:
+            key = topology_key(motions[kept[0].item])
+            joined = {n.item for n in kept}
+            if all(i in joined for i in items if topology_key(motions[i]) == key):
+                break
+            quantile = min(params.join_quantile, quantile + max((1.0 - quantile) / 2, 0.05))
+            threshold = float(np.quantile(minima, quantile))
+            notes.append(f"threshold quantile raised to {quantile:g} to join more clips")
+            edges = graph.edges(threshold, allow_rough=rough)
+            kept, kept_edges = largest_strong_component(nodes, edges)
+        info["rough_windows_allowed"] = rough
         if not kept:
-            costs = [graph.best(a, b).cost for a in nodes for b in nodes if graph.compatible(a, b)]
-            raise StageError(
-                f"synthesize: no cycle of transitions with distance <= threshold {threshold:g}"
-                f" (cheapest transition {min(costs, default=float('nan')):.3g}); raise params.threshold"
+            raise StageError(_no_cycle_message(motions, graph, nodes, threshold, minima))
+        info.update(
+            threshold=threshold, threshold_quantile=quantile, n_edges=len(edges),
+            n_nodes_kept=len(kept), n_edges_kept=len(kept_edges),
+        )  # fmt: skip
+        joined = {n.item for n in kept}
+        left_out = [i for i in items if i not in joined]
+        if left_out:
+            info["clips_not_joined"] = left_out
+            notes.append(
+                f"clips not joined to the graph: {', '.join(left_out)}"
+                f" ({_why_apart(motions, left_out, sorted(joined))})"
             )
-        info.update(n_edges=len(edges), n_nodes_kept=len(kept), n_edges_kept=len(kept_edges))
         n_out = int(round(params.seconds * motions[kept[0].item].fps))
         visits = random_walk(kept, kept_edges, n_out, w, params.seed)
     else:
@@ -83,7 +135,13 @@ def synthesize(inputs: Inputs, params, out_dir: Path) -> None:
         feet = [[smap.index[f"{s}_ankle"], smap.index[f"{s}_toe"]] for s in ("l", "r")]
         feet = [[j for j in f if j >= 0] for f in feet]
         if params.foot_lock:
-            contacts = [_contacts(motions[i], smap) for i in items]
+            key = topology_key(base)
+            contacts = [
+                _contacts(motions[i], smap)
+                if topology_key(motions[i]) == key
+                else np.zeros((motions[i].n_frames, 2), dtype=bool)  # never in the output
+                for i in items
+            ]
             out, positions = lock_feet(out, positions, feet, contacts)
     motion = motion.replace(
         root_pos=out.root_pos,
@@ -119,6 +177,42 @@ def synthesize(inputs: Inputs, params, out_dir: Path) -> None:
         )
     for msg in notes:
         warnings.warn(msg, stacklevel=2)
+
+
+def _why_apart(motions: dict[str, Motion], apart: list[str], joined: list[str]) -> str:
+    """Why clips are outside the graph: another skeleton, or no cheap enough transition."""
+    keys = {topology_key(motions[i]) for i in joined}
+    other = [i for i in apart if topology_key(motions[i]) not in keys]
+    if other:
+        return (
+            f"{', '.join(other)}: other joints or frame rate than {', '.join(joined)};"
+            " ingest them onto one skeleton and rate first"
+        )
+    return "no transition into and out of them at the threshold"
+
+
+def _no_cycle_message(
+    motions: dict[str, Motion], graph: MotionGraph, nodes: list, threshold: float,
+    minima: np.ndarray,
+) -> str:  # fmt: skip
+    """The error when no cycle exists: which clips could not be joined and why."""
+    items = list(motions)
+    groups: dict[tuple, list[str]] = {}
+    for i in items:
+        groups.setdefault(topology_key(motions[i]), []).append(i)
+    if len(minima) == 0:
+        parts = [", ".join(g) for g in groups.values()]
+        why = (
+            "their skeletons or frame rates differ (groups: " + "; ".join(parts) + ")"
+            if len(groups) > 1
+            else "their nodes are too short for two blend windows, or every window is rough"
+        )
+        return f"synthesize: clips {', '.join(items)} could not be joined: no candidate transition, {why}"
+    return (
+        f"synthesize: clips {', '.join(items)} could not be joined into a cycle of transitions"
+        f" with distance <= {threshold:g} (cheapest candidate {minima.min():.3g}); raise"
+        " params.threshold or leave it unset (adaptive)"
+    )
 
 
 def _skeleton_map(joint_names: tuple[str, ...], overrides: dict[str, str]) -> SkeletonMap | None:

@@ -20,8 +20,6 @@ from pydantic import Field, model_validator
 
 from runner.stage import Inputs, Params, Stage
 
-DEFAULT_THRESHOLD = {"joint_angle": 0.3, "point_cloud": 0.12}
-
 
 class SynthesizeParams(Params):
     """Params of ``synthesize`` (durations in s, distances RMS rad or m)."""
@@ -34,7 +32,11 @@ class SynthesizeParams(Params):
     distance: Literal["joint_angle", "point_cloud"] = "joint_angle"
     joint_weights: dict[str, float] = {}  # joint name -> weight (joint_angle distance)
     default_weight: float = Field(1.0, ge=0)  # weight of joints not listed
-    threshold: float | None = Field(None, gt=0)  # edge if distance <= this; default by distance
+    threshold: float | None = Field(None, gt=0)  # absolute: edge if distance <= this
+    # threshold unset: the quantile of all candidate transitions' distances (local minima)
+    threshold_quantile: float = Field(0.25, gt=0, le=1)
+    # ... raised up to this quantile while clips of the same skeleton stay unjoined
+    join_quantile: float = Field(0.75, gt=0, le=1)
     blend: Literal["slerp", "squad"] = "slerp"
     blend_s: float = Field(0.8, gt=0)  # blend window length
     search_s: float = Field(
@@ -44,6 +46,7 @@ class SynthesizeParams(Params):
     window_samples: int = Field(6, ge=1)  # frames of the window compared
     calm_ratio: float | None = Field(1.0, gt=0)  # windows peaking above this x p99 are not blended
     min_node_s: float = Field(1.5, gt=0)  # shorter segments are merged into their neighbour
+    node_s: float = Field(3.0, gt=0)  # a clip without segments: nodes of this length
     labels: str | None = None  # behaviour labels (file,start_frame,end_frame,label) naming nodes
     label_fps: float = Field(120.0, gt=0)  # frame rate of the labels file's frame numbers
     foot_lock: bool = True

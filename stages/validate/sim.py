@@ -175,7 +175,9 @@ def build_model(
     if mode != "fixed":
         j = m.body_jntadr[base]
         if j < 0 or m.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE:
-            raise SimModelError(f"{robot.config.mjcf_path}: base body {base_name} has no free joint")
+            raise SimModelError(
+                f"{robot.config.mjcf_path}: base body {base_name} has no free joint"
+            )
         base_qpos, base_dof = int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])
     return SimModel(
         model=m,

@@ -1,0 +1,149 @@
+"""Leave-one-recording-out evaluation of the segmentation threshold (docs/segmentation.md).
+
+For each labelled recording, the detector's threshold value is chosen on the *other*
+labelled recordings (the grid value with the best pooled F1 of cut precision and recall;
+among equal F1 the middle of the tied values, i.e. the centre of the plateau) and scored
+on the held-out one: cut precision / recall at +-0.5 s (one-to-one) and the ACA-style
+frame accuracy (Hungarian-matched segments). The same is done for the fixed-ratio
+detector and for the raw-quaternion baseline features, in the same run. The unlabelled
+shipped clips' cut counts at the defaults are printed as a sanity check.
+
+    OMP_NUM_THREADS=1 python benchmarks/segment_loro.py [--json benchmarks/segment_loro.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+ROOT = Path(__file__).resolve().parents[1]
+CMU = ROOT / "datasets" / "cmu"
+LABELLED = {"86_01": CMU / "asf_amc" / "86_01.amc", "13_30": CMU / "asf_amc" / "13_30.amc"}
+UNLABELLED = {
+    "01_01": CMU / "bvh" / "01_01.bvh",
+    "131_01": CMU / "bvh" / "131_01.bvh",
+    "131_03": CMU / "bvh" / "131_03.bvh",
+    "bandai_wave": ROOT / "datasets/bandai/dataset-2_wave-left-hand_normal_001.bvh",
+}
+GRIDS = {  # threshold mode -> the values tried
+    "chi2": [0.99, 0.999, 0.9999, 0.99999, 0.999999],
+    "ratio": [1.5, 1.75, 2.0, 2.5, 3.0],
+}
+TOLERANCE_S = 0.5
+
+
+def features(items: dict[str, Path], work: Path) -> dict[str, Path]:
+    """Ingest + features of each file, as the default pipeline does; item -> folder."""
+    from runner.stage import Inputs
+    from stages.features.stage import FeaturesStage
+    from stages.ingest.stage import IngestStage
+
+    out = {}
+    for item, path in items.items():
+        ing, feat = work / "ingest" / item, work / "features" / item
+        ing.mkdir(parents=True)
+        feat.mkdir(parents=True)
+        params = {"asf": str(CMU / "asf_amc" / "86.asf")} if path.suffix == ".amc" else {}
+        if path.suffix == ".bvh" and "bandai" not in item:
+            params["drop_tpose"] = True
+        IngestStage().run(
+            Inputs(item=item, paths={item: path}, root=ROOT), IngestStage.Params(**params), ing
+        )
+        FeaturesStage().run(
+            Inputs(item=item, paths={item: ing}, root=ROOT), FeaturesStage.Params(plot=False), feat
+        )
+        out[item] = feat
+    return out
+
+
+def score(folder: Path, kind: str, params, labels) -> dict:
+    """Cuts of one clip and, when labelled, A / Q / M and the frame accuracy."""
+    from stages.feature_matrix import load_feature_matrix
+    from stages.labels import detected_accuracy, item_spans, item_truth, match_cuts
+    from stages.segment.run import segment_matrix
+
+    fm = load_feature_matrix(folder, kind)
+    seg = segment_matrix(fm, params)
+    cuts = [c / fm.fps for c in seg.cuts]
+    res = {"cuts_s": [round(c, 3) for c in cuts], "seconds": seg.n_frames / fm.fps}
+    item = folder.name
+    if item in labels:
+        m = match_cuts(cuts, item_truth(fm.info, labels[item], 120.0, None), TOLERANCE_S)
+        acc = detected_accuracy(cuts, item_spans(fm.info, labels[item], 120.0, None))
+        res.update(A=m.correct, Q=m.detected, M=m.manual, accuracy=acc)
+    return res
+
+
+def f1(rows: list[dict]) -> float:
+    a, q, m = (sum(r[k] for r in rows) for k in "AQM")
+    p, r = (a / q if q else 0.0), (a / m if m else 1.0)
+    return 2 * p * r / (p + r) if p + r else 0.0
+
+
+def choose(values: list[float], results: dict[float, list[dict]]) -> float:
+    """Best pooled F1; ties: the middle of the tied values (the plateau's centre)."""
+    best = max(f1(results[v]) for v in values)
+    tied = [v for v in values if f1(results[v]) >= best - 1e-12]
+    return tied[(len(tied) - 1) // 2]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "segment_loro.json")
+    args = ap.parse_args()
+    from stages.labels import read_labels
+    from stages.segment.params import SegmentParams
+
+    labels = read_labels(CMU / "labels.csv")
+    report: dict = {"tolerance_s": TOLERANCE_S, "loro": [], "unlabelled": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        folders = features({**LABELLED, **UNLABELLED}, Path(tmp))
+        print(
+            f"{'features':15s} {'mode':6s} {'held out':8s} {'chosen':>9s}  A/Q/M    P      R      acc"
+        )
+        for kind in ("spatiotemporal", "quaternion"):
+            for mode, grid in GRIDS.items():
+                key = {"chi2": "quantile", "ratio": "R_ratio"}[mode]
+                res = {
+                    v: {
+                        i: score(folders[i], kind, SegmentParams(
+                            features=kind, threshold=mode, plot=False, **{key: v}), labels)
+                        for i in LABELLED
+                    }
+                    for v in grid
+                }  # fmt: skip
+                for held in LABELLED:
+                    train = [i for i in LABELLED if i != held]
+                    v = choose(grid, {g: [res[g][i] for i in train] for g in grid})
+                    r = res[v][held]
+                    p = r["A"] / r["Q"] if r["Q"] else 0.0
+                    rc = r["A"] / r["M"]
+                    print(
+                        f"{kind:15s} {mode:6s} {held:8s} {v:9g}  {r['A']}/{r['Q']}/{r['M']}"
+                        f"  {p:.3f}  {rc:.3f}  {r['accuracy']:.3f}"
+                    )
+                    report["loro"].append({
+                        "features": kind, "mode": mode, "held_out": held, "trained_on": train,
+                        "chosen": v, "A": r["A"], "Q": r["Q"], "M": r["M"], "precision": p,
+                        "recall": rc, "frame_accuracy": r["accuracy"],
+                        "grid": {str(g): {i: res[g][i] for i in LABELLED} for g in grid},
+                    })  # fmt: skip
+        d = SegmentParams(plot=False)
+        print(f"\nunlabelled clips at the defaults (threshold {d.threshold}, "
+              f"quantile {d.quantile}, window {d.window_s} s, model {d.model_s} s):")  # fmt: skip
+        for item in UNLABELLED:
+            r = score(folders[item], "spatiotemporal", d, labels)
+            report["unlabelled"][item] = r
+            print(f"  {item:12s} {r['seconds']:6.1f} s  {len(r['cuts_s'])} cuts  {r['cuts_s']}")
+    args.json.write_text(json.dumps(report, indent=1) + "\n")
+    print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import importlib.metadata as md
 import sys
-import tomllib
 from pathlib import Path
 
+import tomllib
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 

@@ -29,6 +29,11 @@ STAGE_KEYS = ("uses", "input", "side_inputs", "params")
 # Provenance files that sit beside real data; never items.
 DEFAULT_EXCLUDE = ("README*", "LICENSE*", "SHA256SUMS", "*.md", ".*")
 BAG_MARKER = "metadata.yaml"  # a folder holding this file is a ROS 2 bag: one item
+NEEDS = (
+    "a pipeline file needs `stages:` mapping each stage name to {uses: TYPE, input: SOURCE,"
+    " params: {...}} and, for stages that read files, `datasets:` mapping each name to"
+    " {path: FOLDER or GLOB} (docs/pipeline.md; `runner plugins` lists the types)"
+)
 
 
 @dataclass(frozen=True)
@@ -95,11 +100,17 @@ class Pipeline:
         return SpecError(f"{self.where(path)}: {'.'.join(path)}: {message}")
 
 
+def closest(name: str, choices: list[str] | tuple[str, ...]) -> str | None:
+    """The choice closest to a misspelt ``name``, or None when none is close."""
+    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
 def suggest(name: str, choices: list[str] | tuple[str, ...]) -> str:
     """`` did you mean 'x'?`` for the closest choice, else the list of valid choices."""
-    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
+    close = closest(name, choices)
     if close:
-        return f", did you mean {close[0]!r}?"
+        return f", did you mean {close!r}?"
     return f" (valid: {', '.join(sorted(choices)) or 'none'})"
 
 
@@ -142,6 +153,8 @@ def load_pipeline(file: str | Path, overrides: list[str] = ()) -> Pipeline:
     file = Path(file)
     data, lines = load_with_lines(file)
     if data is None:
+        if not overrides:
+            raise SpecError(f"{file}: the pipeline file is empty; {NEEDS}")
         data = {}
     if not isinstance(data, dict):
         raise SpecError(f"{file}:1: expected a mapping with keys {', '.join(TOP_KEYS)}")
@@ -165,6 +178,8 @@ def load_pipeline(file: str | Path, overrides: list[str] = ()) -> Pipeline:
     ]
     pipe.datasets = _datasets(pipe, data.get("datasets") or {})
     pipe.stages = _stages(pipe, data.get("stages") or {})
+    if not pipe.stages:
+        raise pipe.error(("stages",), f"the pipeline has no stages; {NEEDS}")
     return pipe
 
 
@@ -274,6 +289,10 @@ def bind(pipe: Pipeline, registry: Registry) -> dict[str, BoundStage]:
             params = cls.Params(**spec.params)
         except ValidationError as exc:
             raise _params_error(pipe, (*path, "params"), cls, exc) from None
+        problems = cls.check(params, pipe.root)
+        if problems:
+            first = problems[0]
+            raise pipe.error((*path, "params", *first.param.split(".")), first.message)
         bound[name] = BoundStage(spec, cls, params)
     return bound
 

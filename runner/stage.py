@@ -17,7 +17,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 from pydantic import BaseModel, ConfigDict
 
@@ -32,6 +32,13 @@ class Params(BaseModel):
 
 class NoParams(Params):
     """Params schema of a stage that takes none."""
+
+
+class ParamProblem(NamedTuple):
+    """A param ``Stage.check`` found wrong before any task ran."""
+
+    param: str  # the param's name (dotted for a nested key)
+    message: str  # what is wrong and the fix, e.g. "no such file ..., did you mean ...?"
 
 
 @dataclass(frozen=True)
@@ -99,6 +106,18 @@ class Stage(ABC):
         Defaults to the ``name`` param when the schema has one, else ``all``.
         """
         return str(getattr(params, "name", "all"))
+
+    @classmethod
+    def check(cls, params: Any, root: Path) -> list[ParamProblem]:
+        """Params that name something which must exist: checked when the pipeline loads.
+
+        Return a problem for every param naming a file, a folder, a robot, a labels table
+        ... that does not exist (``root`` is the pipeline file's folder), so that a typo
+        stops the run before any task ran and wrote outputs. ``runner.checks.missing_files``
+        checks path params with "did you mean"; domain helpers (e.g. a robot resolver) do
+        the rest. Defaults to none.
+        """
+        return []
 
     @classmethod
     def depends_on(cls, params: Any, root: Path) -> list[Path]:

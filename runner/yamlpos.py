@@ -22,15 +22,32 @@ def load_with_lines(path: Path) -> tuple[Any, dict[KeyPath, int]]:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
         data = yaml.safe_load(text)
     except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark
-        where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
-        raise SpecError(f"{where}: invalid YAML: {exc.problem}") from None
+        raise SpecError(yaml_error_message(path, exc)) from None
     except yaml.YAMLError as exc:
         raise SpecError(f"{path}: invalid YAML: {exc}") from None
     lines: dict[KeyPath, int] = {}
     if node is not None:
         _collect_lines(node, (), lines)
     return data, lines
+
+
+# Constructs with an opening delimiter: when one is never closed, PyYAML finds the problem
+# where the file (or the next key) ends; the line to fix is where the construct opened.
+UNCLOSED_CONTEXTS = ("flow mapping", "flow sequence", "quoted scalar")
+
+
+def yaml_error_message(path: Path, exc: yaml.MarkedYAMLError) -> str:
+    """``file:line: invalid YAML: ...`` naming the line the user has to fix."""
+    problem, mark, context = exc.problem or str(exc), exc.problem_mark, exc.context or ""
+    opened = exc.context_mark
+    construct = next((c for c in UNCLOSED_CONTEXTS if c in context), None)
+    if construct and opened is not None and mark is not None:
+        return (
+            f"{path}:{opened.line + 1}: invalid YAML: the {construct} that starts here"
+            f" (column {opened.column + 1}) is not closed: {problem} at line {mark.line + 1}"
+        )
+    where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
+    return f"{where}: invalid YAML: {problem}"
 
 
 def _collect_lines(node: yaml.Node, prefix: KeyPath, out: dict[KeyPath, int]) -> None:

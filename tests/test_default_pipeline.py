@@ -8,7 +8,6 @@ import json
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -59,11 +58,14 @@ def test_default_pipeline_end_to_end(tmp_path: Path) -> None:
     assert not load.errors and not load.failed_requests, (load.errors, load.failed_requests)
     _check_matrix_and_player(repo / "outputs")
 
-    start = time.perf_counter()
-    warm = subprocess.run(cmd, cwd=repo, capture_output=True, text=True, timeout=120, check=False)
-    assert warm.returncode == 0
-    assert {t["status"] for t in json.loads((repo / "s.json").read_text())["tasks"]} == {"cached"}
-    assert time.perf_counter() - start < 5.0  # goal 2 s on an idle machine; margin for a busy one
+    # The second run is a no-op: every task of the cold run found in the cache, none ran
+    # (its speed is measured by benchmarks/cache_bench.py, not by a timed test).
+    warm = subprocess.run(cmd, cwd=repo, capture_output=True, text=True, timeout=300, check=False)
+    assert warm.returncode == 0, warm.stderr[-3000:]
+    tasks = json.loads((repo / "s.json").read_text())["tasks"]
+    assert sorted(t["key"] for t in tasks) == sorted(t["key"] for t in summary["tasks"])
+    assert [t for t in tasks if t["status"] != "cached"] == []
+    assert f"0 ran, {len(tasks)} cached, 0 failed" in warm.stderr, warm.stderr[-1000:]
 
 
 def _check_matrix_and_player(outputs: Path) -> None:

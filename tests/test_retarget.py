@@ -336,7 +336,7 @@ def test_foot_points_are_the_mujoco_collision_box_corners(robots: dict) -> None:
 
 def test_compiled_window_loop_equals_casadi_map(robots: dict) -> None:
     from stages.retarget.compiled import compiled_frame_model, evaluate_full
-    from stages.retarget.frame_model import frame_model
+    from stages.retarget.frame_model import FULL_OUTPUTS, frame_model
 
     robot = robots["unitree_g1"]
     fm = compiled_frame_model(robot)
@@ -346,7 +346,10 @@ def test_compiled_window_loop_equals_casadi_map(robots: dict) -> None:
     P = rng.normal(size=(7, fm.n_param))
     a = evaluate_full(fm, X, P)
     b = evaluate_full(frame_model(robot)._replace(loop=None), X, P)
-    assert all(np.allclose(u, v, atol=1e-10) for u, v in zip(a, b))
+    assert len(a) == len(b) == len(FULL_OUTPUTS)
+    for name, u, v in zip(FULL_OUTPUTS, a, b):
+        assert u.shape == v.shape and u.shape[0] == 7, name
+        np.testing.assert_allclose(u, v, atol=1e-10, err_msg=name)
     assert np.abs(a[1]).max() > 0 and np.abs(a[4]).max() > 0
 
 

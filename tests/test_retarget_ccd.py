@@ -140,7 +140,7 @@ def test_ccd_stage_outputs(goose, tmp_path: Path) -> None:
     traj = load_trajectory(out)
     assert (
         traj.robot == "unitree_g1"
-        and traj.n_frames == 60
+        and traj.n_frames == 61  # 241 frames at 120 fps = 2 s: 0, 1/30, ..., 2 s at 30 fps
         and traj.provenance["csv_layout"] == "unitree_lafan"
     )
     metrics = json.loads((out / "metrics.json").read_text())
@@ -148,14 +148,14 @@ def test_ccd_stage_outputs(goose, tmp_path: Path) -> None:
                 "stance_slide_max_m", "jerk_mean", "solve_seconds", "fps_solved"):  # fmt: skip
         assert key in metrics
     assert metrics["method"] == "ccd" and metrics["limit_violations"] == 0
-    assert all(
+    assert metrics["ccd_chains"] and all(
         metrics["ccd_error_end_m"][k] < metrics["ccd_error_start_m"][k]
         for k in metrics["ccd_chains"]
     )
     rows = np.loadtxt(out / "trajectory.csv", delimiter=",")
-    assert rows.shape == (60, 36)  # Unitree layout: no header, 7 + 29
+    assert rows.shape == (61, 36)  # Unitree layout: no header, 7 + 29
     info = (out / "trajectory_info.csv").read_text().splitlines()
-    assert info[0].startswith("time_s,com_x_m") and len(info) == 61
+    assert info[0].startswith("time_s,com_x_m") and len(info) == 62
     with pytest.raises(StageError, match="30 fps"):
         RetargetCcdStage().run(Inputs(item="g", paths={"g": src}, root=ROOT),
                                RetargetCcdStage.Params(robot="unitree_g1", fps=50), tmp_path / "x")  # fmt: skip

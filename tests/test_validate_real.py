@@ -106,7 +106,8 @@ def test_real_clip_ingest_retarget_validate_both_robots(tmp_path):
     Assisted (the base spring holds the robot up): no fall, the joints tracked within
     0.2 rad RMS, the keypoints within 8 cm in the base frame, torques within their limits,
     and the residual force bounded by the weight but above what standing still needs.
-    Free: joint PD alone cannot balance a walk; if it falls, the run stops there."""
+    Free: joint PD alone cannot balance a walk: the robot falls within the 2 s and the run
+    stops there; the fall time is checked against the simulation log."""
     pipeline = (
         f"datasets:\n  clips: {{path: {WALK}}}\n"
         "stages:\n"
@@ -142,12 +143,26 @@ def test_real_clip_ingest_retarget_validate_both_robots(tmp_path):
 
         f = metrics(tmp_path, f"f{short}", "131_01")
         assert f["mode"] == "free" and f["assist_force_mean_n"] is None
-        if f["fell"]:
-            assert f["stopped_on_fall"] is True
-            assert 0.0 < f["fall_time_s"] < length_s
-            assert f["simulated_s"] == pytest.approx(f["fall_time_s"] + f["dt_s"], abs=1e-6)
-        else:
-            assert f["simulated_s"] == pytest.approx(length_s, abs=0.003)
+        assert f["fell"] is True and f["stopped_on_fall"] is True
+        assert 0.0 < f["fall_time_s"] < length_s
+        assert f["simulated_s"] == pytest.approx(f["fall_time_s"] + f["dt_s"], abs=1e-6)
+        fallen_s = fall_times_from_log(tmp_path / f"outputs/f{short}/131_01/sim_log.npz", f)
+        assert fallen_s[0] == pytest.approx(f["fall_time_s"], abs=1e-9), fallen_s[:3]
+
+
+def fall_times_from_log(path: Path, m: dict) -> np.ndarray:
+    """Logged times where the base is more than ``fall_height_drop_m`` below the reference
+    base or its z axis more than ``fall_tilt_rad`` from the reference's (docs/metrics.md)."""
+
+    def z_axis(q: np.ndarray) -> np.ndarray:
+        w, x, y, z = q.T
+        return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], 1)
+
+    with np.load(path) as log:
+        drop = log["ref_base_pos_m"][:, 2] - log["base_pos_m"][:, 2]
+        cos = np.sum(z_axis(log["base_quat_wxyz"]) * z_axis(log["ref_base_quat_wxyz"]), axis=1)
+        tilt = np.arccos(np.clip(cos, -1.0, 1.0))
+        return log["t_s"][(drop > m["fall_height_drop_m"]) | (tilt > m["fall_tilt_rad"])]
 
 
 def validate_in_process(traj, tmp: Path) -> dict:

@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from runner import Inputs, Params, Stage, StageError
+from runner import Inputs, ParamProblem, Params, Stage, StageError
 
 
 class ExportParams(Params):
@@ -35,7 +35,7 @@ def _load(inputs: Inputs, params: ExportParams):
     if not name:
         raise StageError(f"{path}: the trajectory names no robot; set params.robot")
     try:
-        robot = load_robot(name)
+        robot = load_robot(name, inputs.root)
     except RobotConfigError as exc:
         raise StageError(str(exc)) from None
     missing = sorted(set(traj.joint_names) - set(robot.joint_names))
@@ -50,6 +50,12 @@ def _load(inputs: Inputs, params: ExportParams):
     return traj, robot
 
 
+def _check(params: ExportParams, root: Path) -> list[ParamProblem]:
+    from stages.robot.config import unknown_robots
+
+    return unknown_robots(params, root, "robot")
+
+
 class ExportMcapStage(Stage):
     """Robot trajectory -> MCAP with /joint_states, /tf and /robot_description (Foxglove)."""
 
@@ -57,6 +63,10 @@ class ExportMcapStage(Stage):
     Params = ExportParams
     outputs = ("robot.mcap",)
     libraries = ("numpy", "mcap", "rosbags", "pin")
+
+    @classmethod
+    def check(cls, params: ExportParams, root: Path) -> list[ParamProblem]:
+        return _check(params, root)
 
     def run(self, inputs: Inputs, params: ExportParams, out_dir: Path) -> None:
         from stages import rosio
@@ -105,6 +115,10 @@ class ExportRosbagStage(Stage):
     Params = RosbagParams
     outputs = ("rosbag/",)
     libraries = ("numpy", "rosbags", "pin")
+
+    @classmethod
+    def check(cls, params: RosbagParams, root: Path) -> list[ParamProblem]:
+        return _check(params, root)
 
     def run(self, inputs: Inputs, params: RosbagParams, out_dir: Path) -> None:
         from stages import rosio

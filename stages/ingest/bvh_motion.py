@@ -23,6 +23,7 @@ from stages.ingest.bvh import _POS, _ROT, BvhData, read_bvh_data
 from stages.ingest.errors import input_error
 from stages.ingest.units import UNIT_SCALE_M, axes_matrix, detect_units
 from stages.motion import Motion, quat
+from stages.motion.rate import nominal_rate
 
 Units = Literal["auto", "m", "cm", "mm", "inch", "cmu"]
 _BLOCK_VALUES = 8192  # joints x frames per block of the Euler conversion
@@ -253,7 +254,7 @@ def bvh_to_motion(
         "translation_dropped_m": {k: v for k, v in dropped.items() if v > 0},
     }
     return Motion(
-        fps=1.0 / data.frame_time_s,
+        fps=nominal_rate(1.0 / data.frame_time_s),
         joint_names=tuple(names),
         parents=parents,
         offsets=offsets,

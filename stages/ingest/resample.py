@@ -11,6 +11,7 @@ from typing import NamedTuple
 import numpy as np
 
 from stages.motion import Motion, quat
+from stages.motion.rate import same_rate
 
 
 class Resampled(NamedTuple):
@@ -89,8 +90,10 @@ def resample(motion: Motion, fps: float) -> Motion:
     """The motion on a new uniform time grid at ``fps`` (same start, duration <= original)."""
     if not fps > 0:
         raise ValueError(f"fps must be positive, got {fps}")
-    if abs(fps - motion.fps) < 1e-9 * motion.fps:
+    if fps == motion.fps:
         return motion
+    if same_rate(motion.fps, fps):  # the same rate, rounded differently: relabel, keep frames
+        return motion.replace(fps=fps, provenance=dict(motion.provenance, rate_taken_as=fps))
     times = np.arange(motion.n_frames) / motion.fps
     grid = uniform_grid(0.0, float(times[-1]), fps)
     pos, rot = interpolate(times, motion.root_pos, motion.rotations, grid)

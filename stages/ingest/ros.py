@@ -30,6 +30,7 @@ import numpy as np
 from stages.ingest.errors import input_error
 from stages.ingest.resample import find_gaps, interpolate, snap_to_samples, uniform_grid
 from stages.motion import Motion, quat
+from stages.motion.rate import nominal_rate
 from stages.trajectory import RobotTrajectory
 
 TF_TYPES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
@@ -119,7 +120,7 @@ def _pick_fps(fps: float | None, times_ns: np.ndarray) -> float:
     if fps is not None:
         return float(fps)
     step_s = float(np.median(np.diff(times_ns))) * 1e-9 if times_ns.size > 1 else 0.0
-    return round(1.0 / step_s, 3) if step_s > 0 else 30.0
+    return nominal_rate(round(1.0 / step_s, 3)) if step_s > 0 else 30.0
 
 
 def _sorted_unique(times_ns: np.ndarray, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:

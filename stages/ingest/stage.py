@@ -14,7 +14,7 @@ from typing import Any, Literal
 
 from pydantic import Field
 
-from runner.stage import Inputs, Params, Stage
+from runner.stage import Inputs, ParamProblem, Params, Stage
 
 
 class IngestParams(Params):
@@ -45,6 +45,15 @@ class IngestStage(Stage):
     Params = IngestParams
     outputs = ("motion.npz", "trajectory.npz")
     libraries = ("numpy", "mcap", "rosbags", "pyyaml")
+
+    @classmethod
+    def check(cls, params: IngestParams, root: Path) -> list[ParamProblem]:
+        """The ASF and mapping files exist; the JointState robot is a robot."""
+        from runner.checks import missing_files
+        from stages.robot.config import unknown_robots
+
+        files = missing_files(params, root, "asf", "mapping")
+        return files + unknown_robots(params, root, "robot")
 
     @classmethod
     def depends_on(cls, params: IngestParams, root: Path) -> list[Path]:

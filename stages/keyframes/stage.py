@@ -9,14 +9,13 @@ from the feet by Pinocchio FK, see ``standing``), constant, ``base_known`` True.
 
 from __future__ import annotations
 
-import contextlib
 from pathlib import Path
 from typing import Any
 
 from pydantic import model_validator
 
 from runner.errors import StageError
-from runner.stage import Inputs, Params, Stage
+from runner.stage import Inputs, ParamProblem, Params, Stage
 
 
 class KeyframesParams(Params):
@@ -31,6 +30,25 @@ class KeyframesParams(Params):
         if (self.file is None) == (self.inline is None):
             raise ValueError("give exactly one of 'file' (a keyframe YAML) or 'inline'")
         return self
+
+
+def _robot_named(params: KeyframesParams, root: Path) -> str | None:
+    """The robot of the keyframes: the param, else the one the key file or inline spec names."""
+    if params.robot:
+        return params.robot
+    data = params.inline
+    if params.file:
+        path = root / params.file
+        if not path.is_file():
+            return None
+        import yaml
+
+        try:
+            data = yaml.safe_load(path.read_text())
+        except yaml.YAMLError:
+            return None  # run() reports the YAML error with its line
+    robot = data.get("robot") if isinstance(data, dict) else None
+    return robot if isinstance(robot, str) else None
 
 
 class KeyframesStage(Stage):
@@ -49,29 +67,30 @@ class KeyframesStage(Stage):
         return Path(params.file).stem if params.file else "keyframes"
 
     @classmethod
+    def check(cls, params: KeyframesParams, root: Path) -> list[ParamProblem]:
+        """The key file exists and the robot (the param, else the file's) is a robot."""
+        from runner.checks import missing_files
+        from stages.robot.config import RobotConfigError, find_robot_yaml
+
+        problems = missing_files(params, root, "file")
+        robot = _robot_named(params, root)
+        if not problems and robot:
+            try:
+                find_robot_yaml(robot, root)
+            except RobotConfigError as exc:
+                named_in = "robot" if params.robot or not params.file else "file"
+                problems.append(ParamProblem(named_in, str(exc)))
+        return problems
+
+    @classmethod
     def depends_on(cls, params: KeyframesParams, root: Path) -> list[Path]:
         """The keyframe YAML and the robot's folder (its limits and feet shape the result)."""
-        deps = []
-        robot = params.robot
-        if params.file:
-            path = root / params.file
-            deps.append(path)
-            if robot is None and path.is_file():
-                import yaml
-
-                try:
-                    data = yaml.safe_load(path.read_text())
-                    robot = data.get("robot") if isinstance(data, dict) else None
-                except yaml.YAMLError:
-                    robot = None
-        elif params.inline:
-            robot = robot or params.inline.get("robot")
+        deps = [root / params.file] if params.file else []
+        robot = _robot_named(params, root)
         if robot:
             from stages.robot.config import find_robot_yaml
 
-            # an unknown robot is reported by run() with its message
-            with contextlib.suppress(Exception):
-                deps.append(find_robot_yaml(root / robot if "/" in str(robot) else robot).parent)
+            deps.append(find_robot_yaml(robot, root).parent)
         return deps
 
     def run(self, inputs: Inputs, params: KeyframesParams, out_dir: Path) -> None:
@@ -88,9 +107,8 @@ class KeyframesStage(Stage):
             spec = load_spec(inputs.resolve(params.file), params.robot)
         else:
             spec = read_spec(params.inline, "keyframes.params.inline", params.robot)
-        ref = inputs.resolve(spec.robot) if "/" in spec.robot else spec.robot
         try:
-            robot = load_robot(ref)
+            robot = load_robot(spec.robot, inputs.root)
         except RobotConfigError as e:
             raise StageError(f"{spec.source}: robot {spec.robot!r}: {e}") from None
         lim = robot.limits

@@ -13,8 +13,8 @@ from typing import Any, Literal, NamedTuple
 
 from pydantic import Field
 
-from runner.stage import Inputs, Params, Stage
-from stages.retarget.stage import load_inputs, robot_ref
+from runner.stage import Inputs, ParamProblem, Params, Stage
+from stages.retarget.stage import load_inputs
 
 OUTPUTS = ("trajectory.npz", "trajectory.csv", "trajectory_info.csv", "metrics.json", "joints.png")
 CsvLayout = Literal["auto", "openloong", "unitree_lafan", "plain"]
@@ -80,10 +80,16 @@ def finish_item(
     write_item(out_dir, m.robot, qpos, fps, metrics, provenance, m.layout)
 
 
+def _check(params: Any, root: Path) -> list[ParamProblem]:
+    from stages.robot.config import unknown_robots
+
+    return unknown_robots(params, root, "robot")
+
+
 def _depends(params: Any, root: Path) -> list[Path]:
     from stages.robot.config import find_robot_yaml
 
-    return [find_robot_yaml(robot_ref(params.robot, root)).parent]
+    return [find_robot_yaml(params.robot, root).parent]
 
 
 class MinkParams(Params):
@@ -106,6 +112,10 @@ class RetargetMinkStage(Stage):
     Params = MinkParams
     outputs = OUTPUTS
     libraries = ("numpy", "mink", "mujoco", "casadi", "pin")
+
+    @classmethod
+    def check(cls, params: MinkParams, root: Path) -> list[ParamProblem]:
+        return _check(params, root)
 
     @classmethod
     def depends_on(cls, params: MinkParams, root: Path) -> list[Path]:
@@ -152,6 +162,10 @@ class RetargetCcdStage(Stage):
     Params = CcdParams
     outputs = OUTPUTS
     libraries = ("numpy", "pin", "mujoco", "casadi")
+
+    @classmethod
+    def check(cls, params: CcdParams, root: Path) -> list[ParamProblem]:
+        return _check(params, root)
 
     @classmethod
     def depends_on(cls, params: CcdParams, root: Path) -> list[Path]:

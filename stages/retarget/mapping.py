@@ -229,7 +229,14 @@ def build_mapping(
 
 
 def resample_positions(positions: np.ndarray, fps_in: float, fps_out: float) -> np.ndarray:
-    """Linear resampling of (T, J, 3) positions onto the output grid (same start, end)."""
+    """Linear resampling of (T, J, 3) positions onto the output grid (same start, end).
+
+    Rates that are the same rate (``stages.motion.rate.same_rate``) keep every frame as is.
+    """
+    from stages.motion.rate import same_rate
+
+    if same_rate(fps_in, fps_out):
+        return positions
     n_in = positions.shape[0]
     duration = (n_in - 1) / fps_in
     n_out = int(np.floor(duration * fps_out + 1e-9)) + 1

@@ -12,7 +12,7 @@ from typing import Any, Literal
 
 from pydantic import Field
 
-from runner.stage import Inputs, Params, Stage
+from runner.stage import Inputs, ParamProblem, Params, Stage
 
 
 class RetargetParams(Params):
@@ -37,13 +37,6 @@ class RetargetParams(Params):
     csv_layout: Literal["auto", "openloong", "unitree_lafan", "plain"] = "auto"
 
 
-def robot_ref(robot: str, root: Path | None) -> str | Path:
-    """A robot param as given, or as a path against the pipeline folder when it is one."""
-    if root is not None and ("/" in robot or robot.endswith((".yaml", ".yml"))):
-        return root / robot
-    return robot
-
-
 def load_inputs(inputs: Inputs, robot_param: str) -> tuple[Any, Any]:
     """The motion of the item and the robot, with stage errors for bad input."""
     from runner.errors import StageError
@@ -56,7 +49,7 @@ def load_inputs(inputs: Inputs, robot_param: str) -> tuple[Any, Any]:
         raise StageError(
             f"{npz}: no motion.npz; the retarget input must be an ingest stage (human motion)"
         )
-    return load_motion(npz), load_robot(robot_ref(robot_param, inputs.root))
+    return load_motion(npz), load_robot(robot_param, inputs.root)
 
 
 class RetargetStage(Stage):
@@ -70,10 +63,16 @@ class RetargetStage(Stage):
     libraries = ("numpy", "casadi", "pin", "mujoco")
 
     @classmethod
+    def check(cls, params: RetargetParams, root: Path) -> list[ParamProblem]:
+        from stages.robot.config import unknown_robots
+
+        return unknown_robots(params, root, "robot")
+
+    @classmethod
     def depends_on(cls, params: RetargetParams, root: Path) -> list[Path]:
         from stages.robot.config import find_robot_yaml
 
-        return [find_robot_yaml(robot_ref(params.robot, root)).parent]
+        return [find_robot_yaml(params.robot, root).parent]
 
     @classmethod
     def own_cache_dir(cls) -> Path | None:

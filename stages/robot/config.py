@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from runner.errors import StageError
+from runner.stage import ParamProblem
 
 Vec3 = tuple[float, float, float]
 
@@ -209,26 +210,68 @@ def robots_dir() -> Path:
     return Path(stages.__file__).resolve().parents[1] / "robots"
 
 
-def find_robot_yaml(name_or_path: str | Path) -> Path:
-    """Resolve a robot name (``robots/<name>/robot.yaml``) or a path to a YAML or folder."""
-    p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") and p.is_file():
-        return p.resolve()
-    if p.is_dir() and (p / "robot.yaml").is_file():
-        return (p / "robot.yaml").resolve()
-    cand = robots_dir() / str(name_or_path) / "robot.yaml"
+def known_robots() -> list[str]:
+    """Names of the project's robots: the folders of ``robots/`` that hold a robot.yaml."""
+    return sorted(d.name for d in robots_dir().glob("*") if (d / "robot.yaml").is_file())
+
+
+def is_robot_path(ref: str | Path) -> bool:
+    """A robot param is a path when it contains ``/`` or names a YAML file; else a name."""
+    return isinstance(ref, Path) or "/" in ref or ref.endswith((".yaml", ".yml"))
+
+
+def find_robot_yaml(ref: str | Path, root: Path | None = None) -> Path:
+    """The robot.yaml a robot param means: the one rule every stage and command uses.
+
+    A bare name is a project robot, ``robots/<name>/robot.yaml``; a value containing ``/``
+    (or ending in ``.yaml``) is a robot.yaml or a folder holding one, relative to ``root``
+    (the pipeline file's folder; the working directory when None).
+    """
+    if is_robot_path(ref):
+        p = Path(ref).expanduser()
+        p = p if p.is_absolute() else (root or Path.cwd()) / p
+        if p.is_file() and p.suffix in (".yaml", ".yml"):
+            return p.resolve()
+        if (p / "robot.yaml").is_file():
+            return (p / "robot.yaml").resolve()
+        what = "neither a robot.yaml nor a folder with one" if p.exists() else "no such file"
+        raise RobotConfigError(
+            f"robot {str(ref)!r}: {p} is {what}; give a robot folder or its robot.yaml,"
+            f" or a project robot by name ({', '.join(known_robots())})"
+        )
+    cand = robots_dir() / ref / "robot.yaml"
     if cand.is_file():
         return cand
-    known = sorted(d.name for d in robots_dir().glob("*") if (d / "robot.yaml").is_file())
+    from runner.spec import closest
+
+    known = known_robots()
+    close = closest(ref, known)
+    hint = f", did you mean {close!r}?" if close else ""
     raise RobotConfigError(
-        f"robot {str(name_or_path)!r} not found: not a robot.yaml, not a folder with one, and not"
-        f" in {robots_dir()}; known robots: {known}"
+        f"unknown robot {ref!r}{hint} (known robots: {', '.join(known)}, in {robots_dir()};"
+        " a robot elsewhere is a path containing '/', relative to the pipeline file)"
     )
 
 
-def load_config(name_or_path: str | Path) -> RobotConfig:
-    """Parse and check a robot.yaml (no model loading)."""
-    path = find_robot_yaml(name_or_path)
+def unknown_robots(params: Any, root: Path, *names: str) -> list[ParamProblem]:
+    """For ``Stage.check``: a problem for each of the ``names`` params naming no robot.
+
+    Params left empty (None or "": "the robot the input names") are skipped.
+    """
+    problems = []
+    for name in names:
+        ref = getattr(params, name)
+        if ref:
+            try:
+                find_robot_yaml(ref, root)
+            except RobotConfigError as exc:
+                problems.append(ParamProblem(name, str(exc)))
+    return problems
+
+
+def load_config(name_or_path: str | Path, root: Path | None = None) -> RobotConfig:
+    """Parse and check a robot.yaml (no model loading); ``find_robot_yaml`` resolves the name."""
+    path = find_robot_yaml(name_or_path, root)
     try:
         raw = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:

@@ -417,10 +417,11 @@ def _pin() -> Any:
     return pinocchio
 
 
-def load_robot(name_or_path: str | Path) -> Robot:
-    """Load a robot by name (``robots/<name>/robot.yaml``) or from a robot.yaml path.
+def load_robot(name_or_path: str | Path, root: Path | None = None) -> Robot:
+    """Load a robot by name (``robots/<name>/robot.yaml``) or from a robot.yaml path
+    (relative to ``root``, see ``config.find_robot_yaml``).
 
     The YAML is parsed and checked against the URDF at once (Pinocchio builds in ms);
     the MuJoCo model is compiled on first use of ``robot.mj_model`` (~2 s with meshes).
     """
-    return Robot(load_config(name_or_path))
+    return Robot(load_config(name_or_path, root))

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from pydantic import Field
 
-from runner.stage import Inputs, Params, Stage
+from runner.stage import Inputs, ParamProblem, Params, Stage
 
 
 class WorkspaceParams(Params):
@@ -22,13 +22,6 @@ class WorkspaceParams(Params):
     step_deg: float = Field(default=15.0, gt=0.0, le=90.0)  # joint sampling step (seed: 15)
     voxel_size_m: float = Field(default=0.05, gt=0.0)  # voxel edge of the volume estimate
     max_saved_points: int = Field(default=200_000, ge=1000)  # random subset kept in the npz
-
-
-def _robot_ref(robot: str, root: Path | None) -> str | Path:
-    """A robot param as given, or as a path against the pipeline folder when it is one."""
-    if root is not None and ("/" in robot or robot.endswith((".yaml", ".yml"))):
-        return root / robot
-    return robot
 
 
 class WorkspaceStage(Stage):
@@ -47,10 +40,16 @@ class WorkspaceStage(Stage):
         return load_config(params.robot).name if "/" in params.robot else params.robot
 
     @classmethod
+    def check(cls, params: WorkspaceParams, root: Path) -> list[ParamProblem]:
+        from stages.robot.config import unknown_robots
+
+        return unknown_robots(params, root, "robot")
+
+    @classmethod
     def depends_on(cls, params: WorkspaceParams, root: Path) -> list[Path]:
         from stages.robot.config import find_robot_yaml
 
-        return [find_robot_yaml(_robot_ref(params.robot, root)).parent]
+        return [find_robot_yaml(params.robot, root).parent]
 
     def run(self, inputs: Inputs, params: WorkspaceParams, out_dir: Path) -> None:
         import numpy as np
@@ -59,7 +58,7 @@ class WorkspaceStage(Stage):
         from stages.robot.model import load_robot
         from stages.robot.workspace import plot_limb, sample_limb
 
-        robot = load_robot(_robot_ref(params.robot, inputs.root))
+        robot = load_robot(params.robot, inputs.root)
         missing = [limb for limb in LIMBS if limb not in robot.config.workspace]
         if missing:
             raise RobotConfigError(

@@ -16,7 +16,7 @@ from pathlib import Path
 from pydantic import Field
 
 from runner.errors import StageError
-from runner.stage import Inputs, Params, Stage
+from runner.stage import Inputs, ParamProblem, Params, Stage
 
 
 class ScoreParams(Params):
@@ -38,6 +38,12 @@ class ScoreSegmentsStage(Stage):
     gather = True
     outputs = ("scores.csv", "matches.csv", "scores.json")
     libraries = ("numpy", "scipy")
+
+    @classmethod
+    def check(cls, params: ScoreParams, root: Path) -> list[ParamProblem]:
+        from runner.checks import missing_files
+
+        return missing_files(params, root, "labels")
 
     @classmethod
     def depends_on(cls, params: ScoreParams, root: Path) -> list[Path]:

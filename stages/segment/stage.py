@@ -19,7 +19,7 @@ import warnings
 from pathlib import Path
 
 from runner.errors import StageError
-from runner.stage import Inputs, Stage
+from runner.stage import Inputs, ParamProblem, Stage
 from stages.segment.params import SegmentParams
 
 
@@ -31,6 +31,12 @@ class SegmentStage(Stage):
     Params = SegmentParams
     outputs = ("segments.csv", "trace.csv", "segment.json", "segment.png")
     libraries = ("numpy", "matplotlib")
+
+    @classmethod
+    def check(cls, params: SegmentParams, root: Path) -> list[ParamProblem]:
+        from runner.checks import missing_files
+
+        return missing_files(params, root, "labels")
 
     @classmethod
     def depends_on(cls, params: SegmentParams, root: Path) -> list[Path]:

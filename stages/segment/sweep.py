@@ -17,7 +17,7 @@ from pathlib import Path
 from pydantic import Field, ValidationError
 
 from runner.errors import StageError
-from runner.stage import Inputs, Params, Stage
+from runner.stage import Inputs, ParamProblem, Params, Stage
 from stages.segment.params import SegmentParams
 
 
@@ -47,6 +47,12 @@ class SegmentSweepStage(Stage):
     gather = True
     outputs = ("sweep.csv", "sweep_items.csv")
     libraries = ("numpy", "scipy")
+
+    @classmethod
+    def check(cls, params: SweepParams, root: Path) -> list[ParamProblem]:
+        from runner.checks import missing_files
+
+        return missing_files(params, root, "labels")
 
     @classmethod
     def depends_on(cls, params: SweepParams, root: Path) -> list[Path]:

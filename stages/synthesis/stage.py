@@ -18,7 +18,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from runner.stage import Inputs, Params, Stage
+from runner.stage import Inputs, ParamProblem, Params, Stage
 
 
 class SynthesizeParams(Params):
@@ -72,6 +72,12 @@ class SynthesizeStage(Stage):
     gather = True
     outputs = ("motion.npz", "sources.csv", "metrics.json", "transitions.png")
     libraries = ("numpy", "scipy", "matplotlib")
+
+    @classmethod
+    def check(cls, params: SynthesizeParams, root: Path) -> list[ParamProblem]:
+        from runner.checks import missing_files
+
+        return missing_files(params, root, "labels")
 
     @classmethod
     def depends_on(cls, params: SynthesizeParams, root: Path) -> list[Path]:

@@ -16,7 +16,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from runner.stage import Inputs, Params, Stage
+from runner.stage import Inputs, ParamProblem, Params, Stage
 
 
 class ValidateParams(Params):
@@ -63,12 +63,17 @@ class ValidateStage(Stage):
     libraries = ("numpy", "scipy", "mujoco", "pin", "matplotlib", "imageio-ffmpeg", "pyyaml")
 
     @classmethod
+    def check(cls, params: ValidateParams, root: Path) -> list[ParamProblem]:
+        from stages.robot.config import unknown_robots
+
+        return unknown_robots(params, root, "robot")
+
+    @classmethod
     def depends_on(cls, params: ValidateParams, root: Path) -> list[Path]:
         from stages.robot.config import find_robot_yaml, robots_dir
 
         if params.robot:
-            ref = root / params.robot if "/" in params.robot else params.robot
-            return [find_robot_yaml(ref).parent]
+            return [find_robot_yaml(params.robot, root).parent]
         return [robots_dir()]  # the robot is named inside the trajectory: hash them all
 
     def run(self, inputs: Inputs, params: ValidateParams, out_dir: Path) -> None:
@@ -97,9 +102,7 @@ class ValidateStage(Stage):
             raise StageError(
                 f"{path}: the trajectory names no robot; set params.robot (e.g. qinglong)"
             )
-        if "/" in robot_ref:
-            robot_ref = str(inputs.resolve(robot_ref))
-        robot = load_robot(robot_ref)
+        robot = load_robot(robot_ref, inputs.root)
         traj, missing = conform_to_robot(traj, robot, path)
 
         from stages.validate.placement import floor_base_height_m

@@ -77,6 +77,31 @@ def test_invalid_yaml_names_line(tiny: Path) -> None:
     assert f"{tiny / 'pipeline.yaml'}:" in msg and "invalid YAML" in msg
 
 
+def test_unclosed_brace_is_reported_where_it_opens(tiny: Path) -> None:
+    """PyYAML finds an unclosed ``{`` at the end of the stream (line 5 of a 4-line file);
+    the error names line 4, where the mapping opened."""
+    msg = error_of(write(tiny, BASE + "  c: {uses: count, input: texts\n"))
+    assert msg.startswith(f"{tiny / 'pipeline.yaml'}:4: invalid YAML: the flow mapping"), msg
+    assert "(column 6) is not closed" in msg and "at line 5" in msg
+    msg = error_of(write(tiny, "datasets:\n  texts: [data\nstages: {}\n"))
+    assert ":2: invalid YAML: the flow sequence that starts here" in msg, msg
+    msg = error_of(write(tiny, BASE + "  c:\n    uses: count\n   input: texts\n"))
+    assert ":6: invalid YAML:" in msg, msg  # a misindented key: the problem line itself
+
+
+@pytest.mark.parametrize("text", ["", "# only a comment\n", "datasets:\n  texts: {path: data}\n"])
+def test_a_pipeline_without_stages_says_what_a_pipeline_file_needs(tiny: Path, text: str) -> None:
+    from tests.runner.conftest import run_cli
+
+    write(tiny, text)
+    rc, summary, out = run_cli(tiny, "run", "pipeline.yaml")
+    assert rc == 2 and summary is None
+    lines = out.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: pipeline.yaml"), out
+    assert "a pipeline file needs `stages:`" in out and "`datasets:`" in out
+    assert not (tiny / "outputs").exists()
+
+
 def test_set_overrides_parse_yaml_and_name_the_flag(tiny: Path) -> None:
     path = tiny / "pipeline.yaml"
     session = Session(path, ["stages.count.params.word=c", "stages.count.params.sleep_s=0.5"])

@@ -27,7 +27,8 @@ def load_error(tmp_path: Path, stages: str) -> str:
 
 
 @pytest.mark.parametrize(
-    "uses", ["retarget", "retarget_mink", "retarget_ccd", "validate", "export_mcap", "export_rosbag"]
+    "uses",
+    ["retarget", "retarget_mink", "retarget_ccd", "validate", "dynamics", "export_mcap", "export_rosbag"],
 )
 def test_unknown_robot_of_every_robot_stage(tmp_path: Path, uses: str) -> None:
     source = "ingest" if uses.startswith("retarget") else "t"

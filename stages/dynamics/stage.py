@@ -14,7 +14,7 @@ from pathlib import Path
 
 from pydantic import Field
 
-from runner.stage import Inputs, Params, Stage
+from runner.stage import Inputs, ParamProblem, Params, Stage
 
 
 class DynamicsParams(Params):
@@ -35,12 +35,17 @@ class DynamicsStage(Stage):
     libraries = ("numpy", "pin", "proxsuite", "matplotlib", "pyyaml")
 
     @classmethod
+    def check(cls, params: DynamicsParams, root: Path) -> list[ParamProblem]:
+        from stages.robot.config import unknown_robots
+
+        return unknown_robots(params, root, "robot")
+
+    @classmethod
     def depends_on(cls, params: DynamicsParams, root: Path) -> list[Path]:
         from stages.robot.config import find_robot_yaml, robots_dir
 
         if params.robot:
-            ref = root / params.robot if "/" in params.robot else params.robot
-            return [find_robot_yaml(ref).parent]
+            return [find_robot_yaml(params.robot, root).parent]
         return [robots_dir()]  # the robot is named inside the trajectory: hash them all
 
     def run(self, inputs: Inputs, params: DynamicsParams, out_dir: Path) -> None:
@@ -64,9 +69,7 @@ class DynamicsStage(Stage):
             raise StageError(
                 f"{path}: the trajectory names no robot; set params.robot (e.g. qinglong)"
             )
-        if "/" in robot_ref:
-            robot_ref = str(inputs.resolve(robot_ref))
-        robot = load_robot(robot_ref)
+        robot = load_robot(robot_ref, inputs.root)
         traj, missing = conform_to_robot(traj, robot, path)
         if traj.n_frames < 3:
             raise StageError(f"{path}: {traj.n_frames} frames; dynamics needs at least 3")

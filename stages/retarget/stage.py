@@ -86,7 +86,7 @@ class RetargetStage(Stage):
         from stages.retarget.compiled import library_path
         from stages.robot import load_robot
 
-        lib = library_path(load_robot(robot_ref(params.robot, root)))
+        lib = library_path(load_robot(params.robot, root))
         return {lib.name, lib.with_suffix(".json").name}
 
     def run(self, inputs: Inputs, params: RetargetParams, out_dir: Path) -> None:

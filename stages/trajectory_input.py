@@ -18,8 +18,7 @@ def robot_dependencies(robot_param: str, root: Path) -> list[Path]:
     from stages.robot.config import find_robot_yaml, robots_dir
 
     if robot_param:
-        ref = root / robot_param if "/" in robot_param else robot_param
-        return [find_robot_yaml(ref).parent]
+        return [find_robot_yaml(robot_param, root).parent]
     return [robots_dir()]
 
 
@@ -42,6 +41,6 @@ def trajectory_for_robot(
     robot_ref = robot_param or traj.robot
     if not robot_ref:
         raise StageError(f"{path}: the trajectory names no robot; set params.robot (e.g. qinglong)")
-    robot = load_robot(str(inputs.resolve(robot_ref)) if "/" in robot_ref else robot_ref)
+    robot = load_robot(robot_ref, inputs.root)
     traj, missing = conform_to_robot(traj, robot, path)
     return traj, robot, missing

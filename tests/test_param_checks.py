@@ -26,10 +26,11 @@ def load_error(tmp_path: Path, stages: str) -> str:
     return str(exc.value)
 
 
-@pytest.mark.parametrize(
-    "uses",
-    ["retarget", "retarget_mink", "retarget_ccd", "validate", "dynamics", "export_mcap", "export_rosbag"],
-)
+ROBOT_STAGES = ("retarget", "retarget_mink", "retarget_ccd", "validate", "dynamics", "preview",
+                "export_mcap", "export_rosbag")  # fmt: skip
+
+
+@pytest.mark.parametrize("uses", ROBOT_STAGES)
 def test_unknown_robot_of_every_robot_stage(tmp_path: Path, uses: str) -> None:
     source = "ingest" if uses.startswith("retarget") else "t"
     stages = "  t: {uses: keyframes, params: {file: " + str(WAVE) + "}}\n"
@@ -55,7 +56,10 @@ def test_robot_path_is_relative_to_the_pipeline_file(tmp_path: Path) -> None:
 
 
 def test_keyframes_file_and_the_robot_it_names(tmp_path: Path) -> None:
-    msg = load_error(tmp_path, f"  k: {{uses: keyframes, params: {{file: {WAVE.with_name('arm_wav_qinglong.yaml')}}}}}\n")
+    msg = load_error(
+        tmp_path,
+        f"  k: {{uses: keyframes, params: {{file: {WAVE.with_name('arm_wav_qinglong.yaml')}}}}}\n",
+    )
     assert "stages.k.params.file:" in msg and f"did you mean '{WAVE}'?" in msg
     keys = tmp_path / "keys.yaml"
     keys.write_text(WAVE.read_text().replace("robot: qinglong", "robot: qinglog"))

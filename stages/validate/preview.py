@@ -14,7 +14,7 @@ from pathlib import Path
 
 from pydantic import Field
 
-from runner.stage import Inputs, Params, Stage
+from runner.stage import Inputs, ParamProblem, Params, Stage
 
 
 class PreviewParams(Params):
@@ -33,6 +33,12 @@ class PreviewStage(Stage):
     Params = PreviewParams
     outputs = ("preview.png",)
     libraries = ("numpy", "mujoco", "pin", "matplotlib", "pyyaml")
+
+    @classmethod
+    def check(cls, params: PreviewParams, root: Path) -> list[ParamProblem]:
+        from stages.robot.config import unknown_robots
+
+        return unknown_robots(params, root, "robot")
 
     @classmethod
     def depends_on(cls, params: PreviewParams, root: Path) -> list[Path]:

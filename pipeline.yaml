@@ -57,18 +57,19 @@ stages:
 
   # --- physics validation in MuJoCo (free floating base) ---
   # free base: does the robot stay up? videos for the synthesised sequence and the OpenLoong sample
+  # (the whole-body controller balances; docs/validation.md, "Whole-body controller")
   validate:   # Qinglong
     uses: validate
     input: retarget
-    params: {mode: free, render: [synth, goose-step184_Skeleton0], video_fps: 15}
+    params: {mode: free, controller: wbc, render: [synth, goose-step184_Skeleton0], video_fps: 15}
   validate_g1:
     uses: validate
     input: retarget_g1
-    params: {mode: free, render: [synth, goose-step184_Skeleton0], video_fps: 15}
+    params: {mode: free, controller: wbc, render: [synth, goose-step184_Skeleton0], video_fps: 15}
   # assisted base: how much help (residual force) each motion needs
   assist: {uses: validate, input: retarget, params: {mode: assisted}}
   assist_g1: {uses: validate, input: retarget_g1, params: {mode: assisted}}
-  validate_keyframes: {uses: validate, input: keyframes, params: {mode: free, render: true, video_fps: 15}}
+  validate_keyframes: {uses: validate, input: keyframes, params: {mode: free, controller: wbc, render: true, video_fps: 15}}
   # kinematic pictures (no physics) for the report's clips that have no validation video
   preview: {uses: preview, input: retarget}
   preview_g1: {uses: preview, input: retarget_g1}

@@ -37,6 +37,7 @@ if TYPE_CHECKING:
     import mujoco
 
     from stages.robot import Robot
+    from stages.validate.wbc import WbcController
 
 Mode = Literal["free", "assisted", "fixed"]
 
@@ -204,8 +205,13 @@ def simulate(
     log_every: int = 5,
     assist_freq_hz: float = 3.0,
     stop_on_fall: tuple[float, float] | None = None,
+    controller: WbcController | None = None,
 ) -> SimLog:
     """Track ``ref`` (sampled at the model's timestep) from its first instant.
+
+    ``controller``: a whole-body controller (``wbc.WbcController``) computing the joint
+    torques every step from the measured state and the feet's contact switches; the
+    model's servos must then have zero gains (``ctrl`` = torque). None = the PD servos.
 
     ``stop_on_fall = (drop_m, tilt_rad)``: end the loop at the first logged instant where
     the base is more than ``drop_m`` below the reference base or its z axis more than
@@ -222,8 +228,9 @@ def simulate(
     n_steps = ref.n
     _set_initial_state(sm, d, ref)
 
-    ctrl = np.zeros((n_steps, m.nu))
-    ctrl[:, sm.actuator_index] = sm.kp * ref.joints_rad + sm.kd * ref.joint_vel_rad_s
+    if controller is None:
+        ctrl = np.zeros((n_steps, m.nu))
+        ctrl[:, sm.actuator_index] = sm.kp * ref.joints_rad + sm.kd * ref.joint_vel_rad_s
 
     feet = list(robot.config.feet.values())
     foot_body = np.array([m.body(f.body).id for f in feet], dtype=int)
@@ -239,6 +246,9 @@ def simulate(
     geom_body = m.geom_bodyid
     robot_root = m.body_rootid[sm.base_body]
     on_robot = m.body_rootid[geom_body] == robot_root  # (ngeom,) geoms of the robot
+    foot_of_geom = foot_of_body[geom_body]  # (ngeom,) foot index or -1
+    touching = np.zeros(len(feet), dtype=bool)  # the feet's contact switches
+    act = sm.actuator_index
 
     gains = _assist_gains(m, d, sm, assist_freq_hz) if assisted else {}
     assist = _Assist(m, sm, ref, gains) if assisted else None
@@ -270,7 +280,20 @@ def simulate(
     next_log = log_k[0] if L else -1
     t0, c0 = time.perf_counter(), time.process_time()
     for k in range(n_steps):
-        d.ctrl[:] = ctrl[k]
+        if controller is None:
+            d.ctrl[:] = ctrl[k]
+        else:
+            touching[:] = False
+            if d.ncon:  # contacts of the last step: a foot geom against a non-robot geom
+                g = d.contact.geom
+                floor = ~on_robot[g]
+                f = np.where(
+                    floor[:, 1],
+                    foot_of_geom[g[:, 0]],
+                    np.where(floor[:, 0], foot_of_geom[g[:, 1]], -1),
+                )
+                touching[f[f >= 0]] = True
+            d.ctrl[act] = controller.step(k, d.qpos, d.qvel, touching)
         if assist is not None:
             assist.apply(k)
         logging = k == next_log

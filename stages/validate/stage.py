@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from runner.stage import Inputs, ParamProblem, Params, Stage
 
@@ -23,6 +23,11 @@ class ValidateParams(Params):
     """Params of ``validate``."""
 
     mode: Literal["free", "assisted", "fixed"] = "free"
+    # pd: joint PD servos (the seed's); wbc: whole-body controller (task-space inverse dynamics)
+    controller: Literal["pd", "wbc"] = "pd"
+    mu: float = Field(default=0.8, gt=0.0)  # wbc: floor friction coefficient the QP assumes
+    # passed = no fall and mean root-relative keypoint error below this (m)
+    pass_keypoint_err_m: float = Field(default=0.05, gt=0.0)
     robot: str = ""  # robot name or robot.yaml path; "" = the trajectory's own ``robot``
     gains: Literal["config", "seed"] = "config"  # robot.yaml pd_gains, or seed Kp 0.5 Kd 0.3
     stiffness_floor: float = Field(default=4.0, ge=0.0)  # config gains >= f * gravity stiffness
@@ -43,6 +48,15 @@ class ValidateParams(Params):
     video_width: int = Field(default=480, ge=64)
     video_height: int = Field(default=352, ge=64)
     contact_sheet_frames: int = Field(default=8, ge=1, le=32)
+
+    @model_validator(mode="after")
+    def _wbc_needs_a_floating_base(self) -> ValidateParams:
+        if self.controller == "wbc" and self.mode == "fixed":
+            raise ValueError(
+                "controller: wbc balances a floating base; use mode: free or assisted"
+                " (or controller: pd with mode: fixed)"
+            )
+        return self
 
 
 class ValidateStage(Stage):
@@ -115,6 +129,7 @@ class ValidateStage(Stage):
             traj = dataclasses.replace(traj, qpos=qpos)
 
         q0 = traj.qpos[0]
+        wbc = params.controller == "wbc"
         gains = validation_gains(
             robot,
             params.gains,
@@ -127,8 +142,8 @@ class ValidateStage(Stage):
             sm = build_model(
                 robot,
                 params.mode,
-                gains.kp,
-                gains.kd,
+                gains.kp * 0.0 if wbc else gains.kp,  # wbc: the servos pass torques through
+                gains.kd * 0.0 if wbc else gains.kd,
                 q0[:3],
                 q0[3:7],
                 params.integrator,
@@ -140,6 +155,7 @@ class ValidateStage(Stage):
         ref = sample_reference(traj, dt, params.duration_s, params.interpolation)
         log_every = max(1, int(round(1.0 / (params.log_hz * dt))))
         stop = (params.fall_height_drop_m, params.fall_tilt_rad) if params.stop_on_fall else None
+        controller = _whole_body_controller(robot, traj, sm, ref, params, path) if wbc else None
         log = simulate(
             sm,
             robot,
@@ -147,6 +163,7 @@ class ValidateStage(Stage):
             log_every=log_every,
             assist_freq_hz=params.assist_freq_hz,
             stop_on_fall=stop,
+            controller=controller,
         )
         ref_log = ref.at(log.step_index)
 
@@ -157,8 +174,9 @@ class ValidateStage(Stage):
             "trajectory_frames": traj.n_frames,
             "base_known": traj.base_known,
             "joints_missing_from_trajectory": missing,
-            "gains": gains.source,
-            "gains_raised_kp": gains.raised,
+            "controller": params.controller,
+            "gains": "none (wbc torques)" if wbc else gains.source,
+            "gains_raised_kp": {} if wbc else gains.raised,
             "interpolation": params.interpolation,
             "integrator": params.integrator,
             "mjcf_actuators": {
@@ -170,6 +188,11 @@ class ValidateStage(Stage):
                 robot, sm, log, ref_log, params.fall_height_drop_m, params.fall_tilt_rad
             )
         )
+        metrics.update(_verdict(metrics, params.pass_keypoint_err_m))
+        if controller is not None:
+            from stages.validate.wbc import wbc_metrics
+
+            metrics.update(wbc_metrics(controller, log.n_steps))
         files = ["metrics.json", "sim_log.npz"]
         np.savez_compressed(
             out_dir / "sim_log.npz",
@@ -218,6 +241,37 @@ class ValidateStage(Stage):
             )
         metrics["files"] = files
         (out_dir / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2) + "\n")
+
+
+def _whole_body_controller(robot, traj, sm, ref, params: ValidateParams, path: Path):
+    """The ``wbc`` controller for this run: its model, the reference's task targets and
+    the stance schedule (the trajectory's ``contacts``, else detected from its soles)."""
+    from runner.errors import StageError
+    from stages.robot.dynamics import contact_state, pin_configurations
+    from stages.validate.wbc import WbcController, controller_model, reference_targets
+
+    schedule = (traj.contacts, traj.foot_names) if traj.contacts is not None else None
+    try:
+        contacts, _ = contact_state(
+            robot, pin_configurations(robot, traj.qpos), traj.fps, schedule, str(path)
+        )
+    except ValueError as exc:  # a stance schedule naming feet the robot lacks
+        raise StageError(str(exc)) from None
+    frames = controller_model(robot, sm.model)
+    targets = reference_targets(robot, frames, ref, contacts.foot, traj.fps)
+    return WbcController(robot, frames, targets, sm, params.mu)
+
+
+def _verdict(metrics: dict, keypoint_threshold_m: float) -> dict:
+    """``survived_s`` and ``passed``: no fall for the whole duration and the mean
+    root-relative keypoint error under the threshold (standing still is no pass)."""
+    fell = bool(metrics["fell"])
+    survived = metrics["fall_time_s"] if fell else metrics["simulated_s"]
+    return {
+        "survived_s": survived,
+        "pass_keypoint_err_m": keypoint_threshold_m,
+        "passed": (not fell) and metrics["keypoint_err_root_rel_m"] < keypoint_threshold_m,
+    }
 
 
 def _clean(x):

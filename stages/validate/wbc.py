@@ -1,0 +1,568 @@
+"""Whole-body controller for ``validate`` (``controller: wbc``): task-space inverse dynamics.
+
+Every control step one QP (proxsuite, dense) over the joint-space accelerations ``qdd``
+(``nv``) and one 6-D contact wrench per foot ``w_f`` (force and moment at the sole centre,
+foot axes) -- the formulation of TSID (Del Prete et al.), which does not install here
+(docs/validation.md says why):
+
+* **equality**: the floating base's six rows of ``M qdd + h = S^T tau + J_c^T w``, i.e.
+  ``M_b qdd + h_b = J_c,b^T w`` (the base is unactuated);
+* **inequalities**: joint torques ``tau = M_j qdd + h_j - J_c,j^T w`` inside the torque
+  limits; per foot ``f_z >= 0``, the inscribed friction pyramid ``|f_x|, |f_y| <= mu /
+  sqrt 2 f_z``, the centre of pressure inside the sole's rectangle and a yaw-moment bound;
+  a foot not in stance has ``f_z <= 0`` and so a zero wrench;
+* **cost**, weighted least squares of task accelerations against PD references:
+  stance-foot contacts (zero acceleration), centre of mass, angular momentum,
+  base orientation, swing feet (6-D), hands (3-D), joint posture tracking the reference,
+  and a small wrench regularisation.
+
+Gains come from one bandwidth per task (``Kp = w^2``, ``Kd = 2 w``: critically damped),
+ordered swing foot > posture > hands > base orientation > COM; the weights rank
+the tasks. They are the same for every robot and clip (docs/validation.md).
+
+Inputs per step are what a robot has: joint positions and velocities, base pose and
+velocity, and per-foot contact switches. The reference's stance schedule (the trajectory's
+``contacts`` or, without one, the soles' heights and speeds: ``stages.robot.dynamics``)
+says which feet should be in stance; a foot is a stance foot when it should be *and* its
+switch reports contact. A foot that should be down but is not yet aims 2 cm below its
+reference, so it lands. World-frame targets (COM, feet, hands) move with the stance feet:
+they are shifted by the low-passed horizontal offset between the stance feet and their
+reference positions, so a robot that stepped a little off its reference keeps balancing
+about where its feet are.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from stages.robot.dynamics import GRAVITY_M_S2
+
+if TYPE_CHECKING:
+    from stages.robot import Robot
+    from stages.validate.reference import Reference
+
+# Bandwidths (Hz) of the task PD references; Kp = (2 pi f)^2, Kd = 2 (2 pi f).
+# The stance feet get no feedback (their acceleration is zero): on MuJoCo's soft contacts a
+# foot damped at 10 Hz fights the floor's own compliance and the loop diverges within 20 ms.
+BANDWIDTH_HZ = {
+    "foot": 4.0,
+    "posture": 3.0,
+    "hand": 2.0,
+    "base": 2.0,
+    "com": 1.5,
+    "momentum": 1.0,  # angular momentum: first order, rate = 2 pi f (L_ref - L)
+}
+WEIGHTS = {
+    "contact": 1e3,
+    "com": 30.0,
+    "foot": 30.0,
+    "base": 10.0,
+    "hand": 1.0,
+    "posture": 1.0,
+    "momentum": 0.1,
+    # contact wrenches in body weights (moments in body weight x 0.1 m): picks the least
+    # internal force between the feet (no task sees it, and MuJoCo's contacts would not
+    # hold an arbitrary one), negligible against the tasks
+    "wrench": 1e-2,
+}
+WRENCH_MOMENT_UNIT_M = 0.1  # moments are scaled by body weight x this lever
+LANDING_DEPTH_M = 0.02  # a foot due in stance but not touching aims this far below its reference
+OFFSET_TIME_CONSTANT_S = 0.1  # low-pass of the stance feet's offset from their reference
+FORCE_MAX_BW = 5.0  # bound of a foot's normal force, body weights (numerics only)
+
+
+def _pd(task: str) -> tuple[float, float]:
+    w = 2.0 * np.pi * BANDWIDTH_HZ[task]
+    return w * w, 2.0 * w
+
+
+class Targets(NamedTuple):
+    """Reference task values at every simulation step (world frame)."""
+
+    com: np.ndarray  # (N, 3)
+    com_vel: np.ndarray
+    com_acc: np.ndarray
+    momentum: np.ndarray  # (N, 3) centroidal angular momentum
+    momentum_rate: np.ndarray
+    foot_pos: np.ndarray  # (N, F, 3) sole centre
+    foot_vel: np.ndarray
+    foot_acc: np.ndarray
+    foot_rot: np.ndarray  # (N, F, 3, 3)
+    foot_ang_vel: np.ndarray  # (N, F, 3)
+    hand_pos: np.ndarray  # (N, H, 3)
+    hand_vel: np.ndarray
+    hand_acc: np.ndarray
+    base_rot: np.ndarray  # (N, 3, 3)
+    base_ang_vel: np.ndarray  # (N, 3) world
+    joints: np.ndarray  # (N, n) config order
+    joint_vel: np.ndarray
+    joint_acc: np.ndarray
+    stance: np.ndarray  # (N, F) bool: the schedule
+
+
+class Frames(NamedTuple):
+    """The controller's Pinocchio model with a frame at each sole centre and each hand."""
+
+    model: object  # pin.Model (armature from the MJCF)
+    sole: tuple[int, ...]  # (F,) frame ids
+    hand: tuple[int, ...]  # (H,) frame ids
+    sole_half_m: np.ndarray  # (F, 4) front, back, left, right extent from the centre
+
+
+def controller_model(robot: Robot, mj_model) -> Frames:
+    """Pinocchio model for control: the robot's, with MuJoCo's joint armature and frames
+    at the sole centres (foot axes) and at the hand keypoints."""
+    import pinocchio as pin
+
+    model = pin.Model(robot.pin_model)
+    for name, vi in zip(robot.joint_names, robot.pin_v_index):
+        model.armature[vi] = mj_model.dof_armature[mj_model.jnt_dofadr[mj_model.joint(name).id]]
+    sole, half = [], []
+    for side, foot in robot.config.feet.items():
+        body = model.frames[model.getFrameId(foot.body, pin.FrameType.BODY)]
+        pts = np.asarray(foot.sole_points_m, dtype=float).reshape(-1, 3)
+        centre = pts.mean(axis=0)
+        rel = pts - centre
+        # the rectangle inside the sole points' hull (G1's sole narrows at the heel)
+        front, back = rel[:, 0].max(), -rel[:, 0].min()
+        ys = np.abs(rel[:, 1])
+        half.append((front, back, ys.min(), ys.min()))
+        placement = body.placement * pin.SE3(np.eye(3), centre)
+        sole.append(
+            model.addFrame(
+                pin.Frame(f"wbc_sole_{side}", body.parentJoint, placement, pin.FrameType.OP_FRAME)
+            )
+        )
+    hand = []
+    for name in ("left_hand", "right_hand"):
+        if name not in robot.keypoints:
+            continue
+        kp = robot.keypoints[name]
+        body = model.frames[model.getFrameId(kp.moving_body, pin.FrameType.BODY)]
+        placement = body.placement * pin.SE3(np.eye(3), np.asarray(kp.offset_m, dtype=float))
+        hand.append(
+            model.addFrame(
+                pin.Frame(f"wbc_{name}", body.parentJoint, placement, pin.FrameType.OP_FRAME)
+            )
+        )
+    return Frames(model, tuple(sole), tuple(hand), np.array(half))
+
+
+def _world_ang_vel(R: np.ndarray, dt: float) -> np.ndarray:
+    """``(N, 3)`` world angular velocity of a rotation sequence ``(N, 3, 3)`` (central)."""
+    import pinocchio as pin
+
+    N = len(R)
+    w = np.zeros((N, 3))
+    for k in range(N - 1):
+        w[k] = R[k] @ pin.log3(R[k].T @ R[k + 1]) / dt
+    w[1:-1] = 0.5 * (w[:-2] + w[1:-1])
+    w[-1] = w[-2] if N > 1 else 0.0
+    return w
+
+
+def reference_targets(
+    robot: Robot, frames: Frames, ref: Reference, stance_frames: np.ndarray, fps: float
+) -> Targets:
+    """Task references at every step of ``ref`` (Pinocchio on the reference), with the
+    stance schedule ``stance_frames`` (T x F, at the trajectory's ``fps``) per step."""
+    import pinocchio as pin
+
+    from stages.motion import quat
+
+    model = frames.model
+    data = model.createData()
+    N, dt = ref.n, float(ref.t_s[1] - ref.t_s[0]) if ref.n > 1 else 1.0
+    F, H = len(frames.sole), len(frames.hand)
+    com = np.zeros((N, 3))
+    mom = np.zeros((N, 3))
+    foot = np.zeros((N, F, 3))
+    foot_R = np.zeros((N, F, 3, 3))
+    hand = np.zeros((N, H, 3))
+    base_R = quat.to_matrix(quat.normalize(ref.base_quat_wxyz))  # (N, 3, 3)
+    vi = robot.pin_v_index
+    for k in range(N):
+        q = robot.q_pin(ref.base_pos_m[k], ref.base_quat_wxyz[k], ref.joints_rad[k])
+        R = base_R[k]
+        v = np.zeros(model.nv)
+        v[:3] = R.T @ ref.base_lin_vel_m_s[k]
+        v[3:6] = R.T @ ref.base_ang_vel_rad_s[k]
+        v[vi] = ref.joint_vel_rad_s[k]
+        pin.ccrba(model, data, q, v)
+        com[k] = data.com[0]
+        mom[k] = data.hg.angular
+        pin.updateFramePlacements(model, data)
+        for f, fid in enumerate(frames.sole):
+            foot[k, f] = data.oMf[fid].translation
+            foot_R[k, f] = data.oMf[fid].rotation
+        for h, fid in enumerate(frames.hand):
+            hand[k, h] = data.oMf[fid].translation
+
+    def d(x):
+        return np.gradient(x, dt, axis=0) if N > 1 else np.zeros_like(x)
+
+    com_vel = d(com)
+    foot_vel = d(foot)
+    hand_vel = d(hand)
+    joint_vel = ref.joint_vel_rad_s
+    idx = np.minimum(np.round(ref.t_s * fps).astype(int), len(stance_frames) - 1)
+    return Targets(
+        com=com,
+        com_vel=com_vel,
+        com_acc=d(com_vel),
+        momentum=mom,
+        momentum_rate=d(mom),
+        foot_pos=foot,
+        foot_vel=foot_vel,
+        foot_acc=d(foot_vel),
+        foot_rot=foot_R,
+        foot_ang_vel=np.stack([_world_ang_vel(foot_R[:, f], dt) for f in range(F)], axis=1),
+        hand_pos=hand,
+        hand_vel=hand_vel,
+        hand_acc=d(hand_vel),
+        base_rot=base_R,
+        base_ang_vel=ref.base_ang_vel_rad_s,
+        joints=ref.joints_rad,
+        joint_vel=joint_vel,
+        joint_acc=d(joint_vel),
+        stance=stance_frames[idx],
+    )
+
+
+class WbcLog(NamedTuple):
+    """Per control step: task errors (vectors, world frame) and solver outcome."""
+
+    com_err_m: np.ndarray  # (N, 3) c_des - c
+    base_err_rad: np.ndarray  # (N, 3) rotation vector from the base to its reference
+    foot_err_m: np.ndarray  # (N, F, 3) swing-foot position error (NaN in stance)
+    hand_err_m: np.ndarray  # (N, H, 3)
+    stance: np.ndarray  # (N, F) bool: the stance feet the controller used
+    qp_ok: np.ndarray  # (N,) bool
+    solve_s: np.ndarray  # (N,) controller time per step (model terms + QP)
+
+
+def _skew(p: np.ndarray) -> np.ndarray:
+    x, y, z = p
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def _wrench_rows(mu: float, half: np.ndarray, fmax: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``C w`` (foot axes, at the sole centre) and their lower bounds for one foot's
+    6-D wrench ``w = (f, m)``, every row ``lower <= C w <= 0``; the normal-force row comes
+    first (its bounds are set per step). Finite lower bounds (never active) keep
+    proxsuite's infeasibility test well-posed."""
+    m = mu / np.sqrt(2.0)
+    front, back, left, right = half
+    yaw = m * min(front, back, left, right)
+    C = np.array(
+        [
+            [0, 0, -1, 0, 0, 0],  # f_z >= 0 (bounds per step)
+            [1, 0, -m, 0, 0, 0],  # f_x <= m f_z
+            [-1, 0, -m, 0, 0, 0],
+            [0, 1, -m, 0, 0, 0],
+            [0, -1, -m, 0, 0, 0],
+            [0, 0, -front, 0, -1, 0],  # CoP x = -m_y / f_z <= front
+            [0, 0, -back, 0, 1, 0],  # CoP x >= -back
+            [0, 0, -left, 1, 0, 0],  # CoP y = m_x / f_z <= left
+            [0, 0, -right, -1, 0, 0],
+            [0, 0, -yaw, 0, 0, 1],  # |m_z| <= yaw f_z
+            [0, 0, -yaw, 0, 0, -1],
+        ],
+        dtype=float,
+    )
+    return C, np.full(len(C), -4.0 * fmax)
+
+
+class WbcController:
+    """One QP per step; ``step`` returns the joint torques (config order).
+
+    The loop is lean: every array is preallocated, the selection tasks (base orientation,
+    posture) enter the Hessian as a constant diagonal, and per step only the Jacobian
+    rows of the feet, COM, angular momentum and hands are multiplied out.
+    """
+
+    def __init__(
+        self, robot: Robot, frames: Frames, targets: Targets, sm, mu: float = 0.8,
+    ) -> None:  # fmt: skip
+        import mujoco
+        import pinocchio as pin
+        import proxsuite
+
+        self.pin, self.quat2mat = pin, mujoco.mju_quat2Mat
+        self.LWA, self.LOCAL = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, pin.ReferenceFrame.LOCAL
+        self.fr, self.tg = frames, targets
+        model = frames.model
+        self.model, self.data = model, model.createData()
+        nv, n = model.nv, robot.n_joints
+        F, H = len(frames.sole), len(frames.hand)
+        self.nv, self.n, self.F, self.H = nv, n, F, H
+        self.vi = np.asarray(robot.pin_v_index)
+        self.qi = np.asarray(robot.pin_q_index)
+        # MuJoCo addresses (config order)
+        self.a, self.vb = sm.base_qpos, sm.base_dof
+        self.qpos_i, self.dof_i = sm.qpos_index, sm.dof_index
+        tau_max = np.zeros(nv)
+        tau_max[self.vi] = sm.torque_limit_nm
+        self.tau_max_j = tau_max[6:]
+        damping = np.zeros(nv)
+        damping[self.vi] = sm.model.dof_damping[sm.dof_index]
+        self.damping = damping if damping.any() else None
+        self.mass = float(sum(i.mass for i in model.inertias))
+        weight = self.mass * GRAVITY_M_S2
+        nw = 6 * F
+        self.nx = nx = nv + nw
+        self.unit6 = np.array([weight] * 3 + [weight * WRENCH_MOMENT_UNIT_M] * 3)
+
+        # inequalities: joint torques (nv - 6 rows), then per foot its wrench rows
+        rows = [_wrench_rows(mu, frames.sole_half_m[f], FORCE_MAX_BW) for f in range(F)]
+        per_foot = len(rows[0][0])
+        n_in = (nv - 6) + per_foot * F
+        self.C, self.l, self.u = np.zeros((n_in, nx)), np.zeros(n_in), np.zeros(n_in)
+        r0 = nv - 6
+        for f, (Cw, lw) in enumerate(rows):
+            Cw = Cw * self.unit6  # on the scaled wrench; rows normalised (homogeneous cones)
+            Cw = Cw / np.abs(Cw).max(axis=1, keepdims=True)
+            sl = slice(r0 + f * per_foot, r0 + (f + 1) * per_foot)
+            self.C[sl, nv + 6 * f : nv + 6 * f + 6] = Cw
+            self.l[sl] = lw
+        self.fz_row = r0 + per_foot * np.arange(F)
+        self.A, self.b = np.zeros((6, nx)), np.zeros(6)
+        self.JcT = np.zeros((nv, nw))
+
+        # the cost: constant part (base orientation, posture, wrench regularisation) ...
+        gains = {k: _pd(k) for k in BANDWIDTH_HZ}
+        self.kp = {k: g[0] for k, g in gains.items()}
+        self.kd = {k: g[1] for k, g in gains.items()}
+        self.k_momentum = 2.0 * np.pi * BANDWIDTH_HZ["momentum"]  # a first-order loop
+        self.w_base, self.w_post = WEIGHTS["base"], WEIGHTS["posture"]
+        self.H_const = np.zeros((nx, nx))
+        self.H_const[3:6, 3:6] += self.w_base * np.eye(3)
+        self.H_const[self.vi, self.vi] += self.w_post
+        self.H_const[nv:, nv:] = WEIGHTS["wrench"] * np.eye(nw)
+        # ... and the rows multiplied out per step: feet 6F, COM 3, angular momentum 3, hands 3H
+        self.n_rows = 6 * F + 6 + 3 * H
+        self.Jv, self.bv = np.zeros((self.n_rows, nv)), np.zeros(self.n_rows)
+        self.wv = np.zeros(self.n_rows)
+        self.wv[6 * F : 6 * F + 3] = np.sqrt(WEIGHTS["com"])
+        self.wv[6 * F + 3 : 6 * F + 6] = np.sqrt(WEIGHTS["momentum"])
+        self.wv[6 * F + 6 :] = np.sqrt(WEIGHTS["hand"])
+        self.w_contact, self.w_foot = np.sqrt(WEIGHTS["contact"]), np.sqrt(WEIGHTS["foot"])
+        self.Jw = np.zeros_like(self.Jv)
+        self.Hq, self.g = np.zeros((nx, nx)), np.zeros(nx)
+        probe = model.createData()
+        pin.computeAllTerms(model, probe, pin.neutral(model), np.zeros(nv))
+        self.upper_only = not np.allclose(probe.M, probe.M.T)
+
+        self.qp = proxsuite.proxqp.dense.QP(nx, 6, n_in)
+        self.qp.settings.eps_abs = 1e-6
+        self.qp.settings.max_iter = 200
+        # proxsuite's default (1e-4) reports warm-started, feasible problems infeasible
+        self.qp.settings.eps_primal_inf = 1e-12
+        self.warm = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        self.solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        self.started = False
+
+        # per-step reference terms of the PD laws, e.g. com_acc + Kp com + Kd com_vel, so
+        # that the loop only adds the measured part
+        def ff(task, pos, vel, acc):
+            return acc + self.kp[task] * pos + self.kd[task] * vel
+
+        self.com_ff = ff("com", targets.com, targets.com_vel, targets.com_acc)
+        self.mom_ff = targets.momentum_rate + self.k_momentum * targets.momentum
+        self.foot_ff = ff("foot", targets.foot_pos, targets.foot_vel, targets.foot_acc)
+        self.foot_rot_ff = self.kd["foot"] * targets.foot_ang_vel
+        self.hand_ff = ff("hand", targets.hand_pos, targets.hand_vel, targets.hand_acc)
+        self.joint_ff = ff("posture", targets.joints, targets.joint_vel, targets.joint_acc)
+        self.joint_ff *= -self.w_post  # enters the gradient directly
+        self.base_w_ff = self.kd["base"] * targets.base_ang_vel
+
+        self.q, self.v, self.zero = np.zeros(model.nq), np.zeros(nv), np.zeros(nv)
+        self.R9 = np.zeros(9)
+        self.R = self.R9.reshape(3, 3)
+        self.offset = np.zeros(3)
+        self.alpha = min(1.0, float(sm.model.opt.timestep) / OFFSET_TIME_CONSTANT_S)
+        self.tau = np.zeros(n)
+        N = len(targets.com)
+        self.log = WbcLog(
+            np.zeros((N, 3)), np.zeros((N, 3)), np.full((N, F, 3), np.nan),
+            np.zeros((N, H, 3)), np.zeros((N, F), dtype=bool), np.ones(N, dtype=bool),
+            np.zeros(N),
+        )  # fmt: skip
+
+    def _state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Pinocchio ``q``, ``v`` from MuJoCo's (free joint: world linear velocity, body
+        angular velocity; Pinocchio: both in the base frame)."""
+        q, v, a, vb = self.q, self.v, self.a, self.vb
+        q[:3] = qpos[a : a + 3]
+        q[3:6] = qpos[a + 4 : a + 7]  # x y z w
+        q[6] = qpos[a + 3]
+        q[self.qi] = qpos[self.qpos_i]
+        self.quat2mat(self.R9, qpos[a + 3 : a + 7])
+        v[:3] = qvel[vb : vb + 3] @ self.R  # R^T v_world
+        v[3:6] = qvel[vb + 3 : vb + 6]
+        v[self.vi] = qvel[self.dof_i]
+
+    def step(self, k: int, qpos: np.ndarray, qvel: np.ndarray, touching: np.ndarray) -> np.ndarray:
+        """Joint torques (config order) for step ``k`` from the measured state and the
+        feet's contact switches."""
+        t0 = time.perf_counter()
+        pin, model, data, tg, lg = self.pin, self.model, self.data, self.tg, self.log
+        self._state(qpos, qvel)
+        q, v, nv, F = self.q, self.v, self.nv, self.F
+        pin.computeAllTerms(model, data, q, v)
+        pin.computeCentroidalMomentumTimeVariation(model, data, q, v, self.zero)
+        pin.updateFramePlacements(model, data)
+        M = data.M
+        if self.upper_only:  # older Pinocchio fills only the upper triangle
+            M = np.triu(M) + np.triu(M, 1).T
+        h = data.nle if self.damping is None else data.nle + self.damping * v
+        stance = tg.stance[k] & touching
+
+        # the stance feet's horizontal offset from their reference (targets move with them)
+        feet = [data.oMf[fid] for fid in self.fr.sole]
+        if stance.any():
+            d = np.zeros(3)
+            for f in np.flatnonzero(stance):
+                d += feet[f].translation - tg.foot_pos[k, f]
+            d *= 1.0 / stance.sum()
+            d[2] = 0.0
+            self.offset += self.alpha * (d - self.offset)
+        off = self.offset
+
+        Jv, bv, wv = self.Jv, self.bv, self.wv
+        kp, kd = self.kp["foot"], self.kd["foot"]
+        for f, fid in enumerate(self.fr.sole):
+            J = pin.getFrameJacobian(model, data, fid, self.LWA)
+            drift = pin.getFrameClassicalAcceleration(model, data, fid, self.LWA).vector
+            np.multiply(
+                pin.getFrameJacobian(model, data, fid, self.LOCAL).T,
+                self.unit6,
+                out=self.JcT[:, 6 * f : 6 * f + 6],
+            )
+            r = 6 * f
+            Jv[r : r + 6] = J
+            if stance[f]:  # stance: zero acceleration
+                np.negative(drift, out=bv[r : r + 6])
+                wv[r : r + 6] = self.w_contact
+                continue
+            p = feet[f].translation
+            e_p = tg.foot_pos[k, f] + off - p
+            if tg.stance[k, f]:  # due down but not touching: aim below the reference
+                e_p[2] -= LANDING_DEPTH_M
+            vel = J @ v
+            vel *= kd
+            vel += drift
+            bv[r : r + 3] = self.foot_ff[k, f] + kp * (off - p) - vel[:3]
+            if tg.stance[k, f]:
+                bv[r + 2] -= kp * LANDING_DEPTH_M
+            e_r = pin.log3(tg.foot_rot[k, f] @ feet[f].rotation.T)
+            e_r *= kp
+            bv[r + 3 : r + 6] = self.foot_rot_ff[k, f] + e_r - vel[3:]
+            wv[r : r + 6] = self.w_foot
+            lg.foot_err_m[k, f] = e_p
+
+        r = 6 * F  # centre of mass and angular momentum
+        Ag, dhg = data.Ag, data.dhg
+        inv_m = 1.0 / self.mass
+        np.multiply(Ag[:3], inv_m, out=Jv[r : r + 3])
+        c = data.com[0]
+        e_c = tg.com[k] + off - c
+        kp, kd = self.kp["com"], self.kd["com"]
+        bv[r : r + 3] = self.com_ff[k] + kp * (off - c) - kd * data.vcom[0] - inv_m * dhg.linear
+        Jv[r + 3 : r + 6] = Ag[3:]
+        bv[r + 3 : r + 6] = self.mom_ff[k] - self.k_momentum * data.hg.angular - dhg.angular
+        r += 6
+        kp, kd = self.kp["hand"], self.kd["hand"]
+        for i, fid in enumerate(self.fr.hand):
+            J = pin.getFrameJacobian(model, data, fid, self.LWA)[:3]
+            drift = pin.getFrameClassicalAcceleration(model, data, fid, self.LWA).linear
+            p = data.oMf[fid].translation
+            e_h = tg.hand_pos[k, i] + off - p
+            Jv[r : r + 3] = J
+            bv[r : r + 3] = self.hand_ff[k, i] + kp * (off - p) - kd * (J @ v) - drift
+            lg.hand_err_m[k, i] = e_h
+            r += 3
+
+        # cost: the rows above weighted, plus base orientation and posture (selections)
+        Jw = np.multiply(Jv, wv[:, None], out=self.Jw)
+        Hq, g = self.Hq, self.g
+        np.add(self.H_const[:nv, :nv], Jw.T @ Jw, out=Hq[:nv, :nv])
+        Hq[nv:, nv:] = self.H_const[nv:, nv:]
+        g[:nv] = -(Jw.T @ (wv * bv))
+        R = self.R
+        e_b = pin.log3(tg.base_rot[k] @ R.T)
+        w_des = self.base_w_ff[k] + self.kp["base"] * e_b - self.kd["base"] * (R @ v[3:6])
+        g[3:6] -= self.w_base * (R.T @ w_des)
+        vi = self.vi
+        wp = self.w_post
+        g[vi] += (
+            self.joint_ff[k]
+            + (wp * self.kp["posture"]) * q[self.qi]
+            + (wp * self.kd["posture"]) * v[vi]
+        )
+
+        # dynamics: the base rows are equalities, the joint rows' torques inside the limits
+        JcT, A, C, l, u = self.JcT, self.A, self.C, self.l, self.u
+        A[:, :nv] = M[:6]
+        A[:, nv:] = -JcT[:6]
+        np.negative(h[:6], out=self.b)
+        nj = nv - 6
+        C[:nj, :nv] = M[6:]
+        C[:nj, nv:] = -JcT[6:]
+        np.subtract(-self.tau_max_j, h[6:], out=l[:nj])
+        np.subtract(self.tau_max_j, h[6:], out=u[:nj])
+        l[self.fz_row] = np.where(stance, -FORCE_MAX_BW, 0.0)  # -f_z; swing feet: f_z = 0
+
+        qp = self.qp
+        if self.started:
+            qp.settings.initial_guess = self.warm
+            qp.update(Hq, g, A, self.b, C, l, u)
+        else:
+            qp.init(Hq, g, A, self.b, C, l, u)
+            self.started = True
+        qp.solve()
+        ok = qp.results.info.status == self.solved
+        if ok:  # else: the last torques again (counted)
+            x = qp.results.x
+            tau_v = M[6:] @ x[:nv] + h[6:] - JcT[6:] @ x[nv:]
+            self.tau = tau_v[vi - 6]  # Pinocchio v order -> config order
+        lg.com_err_m[k] = e_c
+        lg.base_err_rad[k] = e_b
+        lg.stance[k] = stance
+        lg.qp_ok[k] = ok
+        lg.solve_s[k] = time.perf_counter() - t0
+        return self.tau
+
+
+def wbc_metrics(ctrl: WbcController, n_steps: int) -> dict:
+    """Task errors and solver outcome over the simulated steps (docs/validation.md)."""
+    lg = ctrl.log
+    sl = slice(0, n_steps)
+
+    def stats(vectors: np.ndarray) -> tuple[float | None, float | None]:
+        norms = np.linalg.norm(vectors[sl], axis=-1).ravel()
+        norms = norms[np.isfinite(norms)]
+        return (float(norms.mean()), float(norms.max())) if len(norms) else (None, None)
+
+    com = stats(lg.com_err_m)
+    base = stats(lg.base_err_rad)
+    foot = stats(lg.foot_err_m)
+    hand = stats(lg.hand_err_m)
+    planned = ctrl.tg.stance[sl]
+    late = (planned & ~lg.stance[sl]).any(axis=1)
+    return {
+        "wbc_com_err_mean_m": com[0],
+        "wbc_com_err_max_m": com[1],
+        "wbc_base_orientation_err_mean_rad": base[0],
+        "wbc_base_orientation_err_max_rad": base[1],
+        "wbc_swing_foot_err_mean_m": foot[0],
+        "wbc_hand_err_mean_m": hand[0],
+        "wbc_stance_planned_not_touching_pct": 100.0 * float(late.mean()) if n_steps else 0.0,
+        "wbc_qp_failed_steps": int(np.sum(~lg.qp_ok[sl])),
+        "wbc_step_us_mean": 1e6 * float(lg.solve_s[sl].mean()) if n_steps else None,
+        "wbc_bandwidth_hz": dict(BANDWIDTH_HZ),
+        "wbc_weights": dict(WEIGHTS),
+    }

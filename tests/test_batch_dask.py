@@ -26,7 +26,16 @@ stages:
 def run(folder: Path, *args: str) -> dict:
     folder.mkdir()
     (folder / "pipeline.yaml").write_text(PIPELINE)
-    cmd = [sys.executable, "-m", "runner.cli", "run", "pipeline.yaml", "--summary-json", "s.json", *args]
+    cmd = [
+        sys.executable,
+        "-m",
+        "runner.cli",
+        "run",
+        "pipeline.yaml",
+        "--summary-json",
+        "s.json",
+        *args,
+    ]
     proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, timeout=900, check=False)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads((folder / "s.json").read_text())

@@ -86,7 +86,11 @@ def _check_matrix_and_player(outputs: Path) -> None:
     synth = outputs / "report" / "clips" / "synth.html"
     with open_page(synth, height=900) as p:
         assert broken_links(p.page, synth, outputs) == []
-        p.page.wait_for_function("() => Number(document.getElementById('mf-view').dataset.meshes) > 60")
+        p.page.wait_for_function(
+            "() => Number(document.getElementById('mf-view').dataset.meshes) > 60"
+        )
         p.page.click("#mf-play")
-        p.page.wait_for_function("() => Number(document.getElementById('mf-frame').dataset.frame) > 10")
+        p.page.wait_for_function(
+            "() => Number(document.getElementById('mf-frame').dataset.frame) > 10"
+        )
         assert not p.errors and not p.failed_requests, (p.errors, p.failed_requests)

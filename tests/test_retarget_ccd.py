@@ -120,8 +120,14 @@ def test_ccd_reaches_reachable_targets(goose, robots: dict) -> None:
     names = list(robot.keypoint_names)
     rot = np.stack([kin.keypoints(kin.q(q[7:], q[:3], q[3:7])).rotations[[names.index(k) for k in ORIENTED]]
                     for q in qpos])  # fmt: skip
-    reach = Targets(30.0, robot_keypoints(robot, qpos), rot, targets.human_feet_m, targets.mapping,
-                    targets.human_m)
+    reach = Targets(
+        30.0,
+        robot_keypoints(robot, qpos),
+        rot,
+        targets.human_feet_m,
+        targets.mapping,
+        targets.human_m,
+    )
     res = retarget_ccd(robot, reach, base, q0, epsilon_m=0.002, max_sweeps=200)
     err = np.linalg.norm(robot_keypoints(robot, res.qpos) - reach.positions_m, axis=-1)
     assert np.median(err) < 0.003 and np.percentile(err, 90) < 0.01

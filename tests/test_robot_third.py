@@ -66,8 +66,12 @@ def third_robot(folder: Path) -> Path:
         },
         # shoulders rolled out 0.15 rad: with the arms straight down the wrists touch the hips,
         # which `robot check` reports as a failed rest pose
-        "rest_pose_rad": {"left_elbow_joint": 1.2, "right_elbow_joint": 1.2,
-                          "left_shoulder_roll_joint": 0.15, "right_shoulder_roll_joint": -0.15},
+        "rest_pose_rad": {
+            "left_elbow_joint": 1.2,
+            "right_elbow_joint": 1.2,
+            "left_shoulder_roll_joint": 0.15,
+            "right_shoulder_roll_joint": -0.15,
+        },
         "pd_gains": [{"match": ".*", "kp": 60, "kd": 2}],
         "feet": {s: {"body": f"{s}_ankle_roll_link", "sole_points_m": sole} for s in side},
         "workspace": {

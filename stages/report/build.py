@@ -6,11 +6,12 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+from runner.errors import StageError
 from runner.report import CSS, ReportContext, Section, write_atomic
 from stages.report.clip_page import CLIPS_DIR, clip_href, item_stages, safe_name, write_clip_page
 from stages.report.config import report_config
-from stages.report.fmt import unit_of
-from stages.report.matrix import build_matrix
+from stages.report.fmt import esc, unit_of
+from stages.report.matrix import Matrix, build_matrix
 from stages.report.matrix_html import counts_html, legend_html, matrix_html
 from stages.report.player_html import clip_tracks, human_dir, player_html
 from stages.report.summaries import segmentation_html, synthesis_html
@@ -30,9 +31,14 @@ def build_sections(ctx: ReportContext) -> list[Section]:
     out: list[Section] = []
     if m.rows:
         robot_js: dict[str, Path] = {}
+        pages = []
         for item in m.rows:
-            player = _player(ctx, m, item, config.trajectory_stages, assets, robot_js)
-            write_clip_page(ctx, m, item, config.trajectory_stages, player=player)
+            try:
+                player = _player(ctx, m, item, config.trajectory_stages, assets, robot_js)
+            except (OSError, ValueError, KeyError, StageError) as exc:  # the page without a player
+                player = f"<p class='s-failed'>No 3D player for this clip: {esc(exc)}</p>"
+            pages.append(write_clip_page(ctx, m, item, config.trajectory_stages, player=player))
+        _remove_stale(ctx.report_dir / CLIPS_DIR, pages)
 
         def href(item: str, column) -> str:
             return clip_href(item) + (f"#{column.anchor}" if column is not None else "")
@@ -59,7 +65,7 @@ def build_sections(ctx: ReportContext) -> list[Section]:
 
 def _player(
     ctx: ReportContext,
-    m,
+    m: Matrix,
     item: str,
     kinds: tuple[str, ...],
     assets: Path,
@@ -82,7 +88,7 @@ def _player(
     facts = write_clip_data(data_file, item, tracks, human, ctx.item_dir)
     links = {r: ctx.rel(robot_js[r], clips) for r in facts["robots"]}
     return player_html(
-        item, data_file.name, tracks, links, facts["frames"], facts["fps"], human is not None
+        data_file.name, tracks, links, facts["frames"], facts["fps"], human is not None
     )
 
 
@@ -102,3 +108,14 @@ def _copy_static(assets: Path) -> None:
         tmp = dst.with_name(f".{dst.name}.tmp")
         shutil.copyfile(src, tmp)
         tmp.replace(dst)
+
+
+def _remove_stale(clips: Path, pages: list[Path]) -> None:
+    """Drop the pages and player data of clips that are no longer in the matrix."""
+    keep = set()
+    for page in pages:
+        name = page.name[: -len(".html")]
+        keep |= {page.name, f"{name}.data.js", f".{name}.data.js.json"}
+    for p in clips.iterdir() if clips.is_dir() else ():
+        if p.name not in keep:
+            p.unlink()

@@ -10,6 +10,7 @@ from typing import Any
 from runner.report import ReportContext, flatten, write_atomic
 from stages.report.fmt import esc, value
 from stages.report.matrix import Cell, Matrix, trajectory_ancestors
+from stages.report.matrix_html import STATUS_WORD, verdict_table
 
 CLIPS_DIR = "clips"
 MAX_PICTURES = 8
@@ -71,12 +72,13 @@ def _has(ctx: ReportContext, stage: str, item: str) -> bool:
 
 def _robot_block(ctx: ReportContext, cell: Cell, stages: list[str], page_dir: Path) -> str:
     col = cell.column
-    parts = [f"<section class='robot' id='{esc(col.anchor)}'><h2>{esc(col.label)}</h2>"]
-    for stage, error in cell.failures:
-        parts.append(
-            f"<p class='s-failed'>{esc(stage)} failed: <span class='error'>{esc(error)}</span></p>"
-        )
-    parts.append(_media(ctx, stages, cell.item, page_dir))
+    status = cell.status or "none"
+    parts = [
+        f"<section class='robot' id='{esc(col.anchor)}'><h2>{esc(col.label)}"
+        f" <span class='chip s-{status}'>{esc(STATUS_WORD[status])}</span></h2>",
+        verdict_table(cell),
+        _media(ctx, stages, cell.item, page_dir),
+    ]
     parts.append("<h3>Metrics by stage</h3>")
     parts += [_metrics_table(ctx, s, cell.item) for s in stages]
     parts.append("</section>")

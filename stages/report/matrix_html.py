@@ -10,6 +10,14 @@ from stages.report.matrix import Cell, Matrix
 
 SYMBOL = {"good": "✓", "warn": "!", "bad": "✗", "failed": "✗", "info": "·"}
 GROUPS = (("kinematic", "kinematic"), ("physical", "physical"))
+STATUS_WORD = {
+    "good": "good",
+    "warn": "borderline",
+    "bad": "bad",
+    "failed": "failed",
+    "info": "not judged",
+    "none": "no verdict",
+}
 
 
 def matrix_html(m: Matrix, clip_href) -> str:
@@ -27,13 +35,7 @@ def matrix_html(m: Matrix, clip_href) -> str:
 
 def counts_html(m: Matrix) -> str:
     c = Counter(cell.status or "none" for cell in m.cells.values() if not cell.empty)
-    names = {
-        "good": "good",
-        "warn": "borderline",
-        "bad": "bad",
-        "failed": "failed",
-        "info": "not judged",
-    }
+    names = {k: v for k, v in STATUS_WORD.items() if k != "none"}
     spans = "".join(f"<span class='s-{k}'>{c[k]} {names[k]}</span>" for k in names if c[k])
     return (
         f"<p class='counts'>{_n(len(m.rows), 'clip')} × {_n(len(m.columns), 'robot')}: {spans}"
@@ -73,9 +75,15 @@ def _worst_label(cell: Cell, group: str) -> str:
 
 
 def _tip(cell: Cell) -> str:
-    rows = [
+    head = (
         f"<tr><td colspan='3'><b>{esc(cell.item)}</b> on <b>{esc(cell.column.label)}</b></td></tr>"
-    ]
+    )
+    return f"<div class='tip' role='tooltip'>{verdict_table(cell, head)}</div>"
+
+
+def verdict_table(cell: Cell, head: str = "") -> str:
+    """The cell's failures and verdict metrics: status dot, label, value with unit, stage."""
+    rows = [head] if head else []
     for stage, error in cell.failures:
         rows.append(
             f"<tr><td><span class='dot s-failed'></span> {esc(stage)} failed</td>"
@@ -86,7 +94,7 @@ def _tip(cell: Cell) -> str:
             f"<tr><td><span class='dot s-{x.status}'></span> {esc(x.verdict.label)}</td>"
             f"<td>{value(x.value, x.verdict.key)}</td><td>{esc(x.stage)}</td></tr>"
         )
-    return f"<div class='tip' role='tooltip'><table>{''.join(rows)}</table></div>"
+    return f"<table class='verdicts'>{''.join(rows)}</table>"
 
 
 def legend_html(verdicts: tuple[Verdict, ...], unit_of) -> str:

@@ -23,9 +23,9 @@ import numpy as np
 from stages.motion.motion import MOTION_FILE
 from stages.trajectory import TRAJECTORY_FILE, load_trajectory
 
-DATA_FORMAT = "1"  # bump when the data file's layout changes
+DATA_FORMAT = "2"  # bump when the data file's layout changes
 SIM_LOG = "sim_log.npz"  # written by the validate stage (docs/validation.md)
-LANE_M = 1.3  # sideways spacing of the figures in the player, m
+LANE_M = 1.3  # spacing of the figures in the player, m, across the clip's direction of travel
 PLOT_JOINTS = 6  # joints per robot in the plots: those that move most in the clip
 
 
@@ -77,10 +77,12 @@ def write_clip_data(
     n = max(t.n_frames for t in trajs)
     times = np.arange(n) / fps
     figures: list[dict[str, Any]] = []
+    travel = _travel_direction(trajs[0].qpos[:, :2])
+    across = np.array([-travel[1], travel[0]])  # lanes side by side, seen from the front
     lane = 0
     human = _human(human_dir / MOTION_FILE, times) if human_dir is not None else None
     if human is not None:
-        human["lane_y_m"] = 0.0
+        human["lane_xy_m"] = [0.0, 0.0]
         lane = 1
     for track, traj in zip(tracks, trajs):
         q = _pad(traj.qpos, n)
@@ -93,7 +95,7 @@ def write_clip_data(
             "joint_names": list(traj.joint_names),
             "frames": traj.n_frames,
             "origin_xy_m": base0.tolist(),
-            "lane_y_m": LANE_M * lane,
+            "lane_xy_m": (LANE_M * lane * across).round(4).tolist(),
             "base_pos_m": q16(q[:, :3] - [*base0, 0.0], 1e3),
             "base_quat": q16(q[:, 3:7], 32767),
             "joints_rad": angles16(q[:, 7:]),
@@ -109,7 +111,14 @@ def write_clip_data(
                 entry["sims"].append({"stage": stage, "mode": mode, **sim})
         figures.append(entry)
         lane += 1
-    data = {"item": item, "fps": fps, "frames": n, "human": human, "robots": figures}
+    data = {
+        "item": item,
+        "fps": fps,
+        "frames": n,
+        "travel_xy": travel.round(4).tolist(),
+        "human": human,
+        "robots": figures,
+    }
     facts = {"fps": fps, "frames": n, "robots": sorted({t.robot for t in tracks})}
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(f"MF.clip({json.dumps(data, separators=(',', ':'))});\n")
@@ -126,6 +135,17 @@ def _stamp(sources: list[Path], tracks: list[RobotTrack]) -> str:
         st = p.resolve().stat() if p.exists() else None
         parts.append(f"{p.resolve()}:{st.st_size}:{st.st_mtime_ns}" if st else f"{p}:missing")
     return hashlib.sha256("|".join(parts).encode()).hexdigest()
+
+
+def _travel_direction(base_xy: np.ndarray) -> np.ndarray:
+    """Unit xy direction of the clip's overall travel; +x (the motion artifact's forward) when
+    it stays within half a metre of its start."""
+    d = base_xy[-1] - base_xy[0]
+    far = np.linalg.norm(base_xy - base_xy[0], axis=1)
+    if far.max() > 0.5 and np.linalg.norm(d) < 0.25 * far.max():  # out and back: the far point
+        d = base_xy[int(far.argmax())] - base_xy[0]
+    length = float(np.linalg.norm(d))
+    return d / length if far.max() > 0.5 and length > 0 else np.array([1.0, 0.0])
 
 
 def _pad(q: np.ndarray, n: int) -> np.ndarray:

@@ -48,7 +48,6 @@ def human_dir(ctx: ReportContext, item: str, trajectory_stage: str) -> Path | No
 
 
 def player_html(
-    item: str,
     data_file: str,
     tracks: list[RobotTrack],
     robot_js: dict[str, str],

@@ -62,7 +62,9 @@ def test_builtin_retarget_stage_covers_the_robot_model() -> None:
 
     root = Path(stage.__file__).resolve().parents[1]
     fp = CodeFingerprinter().fingerprint(Path(stage.__file__), stage.__name__, [root])
-    assert {"stages/robot/model.py", "stages/retarget/solver/banded.py", "stages/motion/quat.py"} <= set(
-        fp
-    )
+    assert {
+        "stages/robot/model.py",
+        "stages/retarget/solver/banded.py",
+        "stages/motion/quat.py",
+    } <= set(fp)
     assert not any(k.startswith("runner/") for k in fp)  # the engine is not part of stage code

@@ -132,14 +132,15 @@
       dotsGeo.setAttribute("position", new THREE.BufferAttribute(dots, 3));
       const points = new THREE.Points(dotsGeo, new THREE.PointsMaterial({ color: 0xc0392b, size: 0.035 }));
       scene.add(lines, points);
-      lanes.push(h.lane_y_m);
+      const [hx, hy] = h.lane_xy_m;
+      lanes.push(h.lane_xy_m);
       movers.push((t) => {
         const p = row(pos, t);
         bones.forEach(([a, b], k) => {
-          buf.set([p[3 * a], p[3 * a + 1] + h.lane_y_m, p[3 * a + 2], p[3 * b], p[3 * b + 1] + h.lane_y_m, p[3 * b + 2]], 6 * k);
+          buf.set([p[3 * a] + hx, p[3 * a + 1] + hy, p[3 * a + 2], p[3 * b] + hx, p[3 * b + 1] + hy, p[3 * b + 2]], 6 * k);
         });
         for (let j = 0; j < h.parents.length; j++) {
-          dots[3 * j] = p[3 * j]; dots[3 * j + 1] = p[3 * j + 1] + h.lane_y_m; dots[3 * j + 2] = p[3 * j + 2];
+          dots[3 * j] = p[3 * j] + hx; dots[3 * j + 1] = p[3 * j + 1] + hy; dots[3 * j + 2] = p[3 * j + 2];
         }
         geo.attributes.position.needsUpdate = true;
         dotsGeo.attributes.position.needsUpdate = true;
@@ -154,7 +155,7 @@
       if (!spec) { status.textContent = "robot " + r.robot + " missing"; return; }
       const ref = makeRobot(V, spec, COLOURS[i % COLOURS.length], 1);
       scene.add(ref);
-      lanes.push(r.lane_y_m);
+      lanes.push(r.lane_xy_m);
       const base = decode(r.base_pos_m), quat = decode(r.base_quat), q = decode(r.joints_rad);
       const sim = r.sims.find((s) => s.mode === "free") || r.sims[0];
       let simRobot = null, simArr = null;
@@ -171,7 +172,7 @@
         scene.add(m);
         return m;
       });
-      const lane = [0, r.lane_y_m, 0];
+      const lane = [r.lane_xy_m[0], r.lane_xy_m[1], 0];
       const at = (arr, t) => { const v = row(arr, t); return [v[0] + lane[0], v[1] + lane[1], v[2] + lane[2]]; };
       movers.push((t) => {
         pose(THREE, ref, spec.base_body, r.joint_names, row(q, t), at(base, t), row(quat, t), tmp);
@@ -199,28 +200,35 @@
 
     const camera = new THREE.PerspectiveCamera(40, width / height, 0.05, 200);
     camera.up.set(0, 0, 1);
-    const mid = lanes.length ? (Math.min(...lanes) + Math.max(...lanes)) / 2 : 0;
-    const spread = lanes.length ? Math.max(...lanes) - Math.min(...lanes) : 0;
-    camera.position.set(3.4 + 0.9 * spread, mid - 0.35 * spread - 2.0, 1.6);
+    // the figures stand side by side across the direction of travel; the camera looks at them
+    // from the front (from where they walk to), a little from the side and above
+    const travel = new THREE.Vector3(data.travel_xy[0], data.travel_xy[1], 0);
+    const across = new THREE.Vector3(-travel.y, travel.x, 0);
+    const ends = lanes.map((l) => l[0] * across.x + l[1] * across.y);
+    const spread = ends.length ? Math.max(...ends) - Math.min(...ends) : 0;
+    const mid = across.clone().multiplyScalar(ends.length ? (Math.min(...ends) + Math.max(...ends)) / 2 : 0);
+    const dist = 3.6 + 1.1 * spread;
+    const eye = travel.clone().multiplyScalar(dist).addScaledVector(across, -0.35 * dist);
+    camera.position.set(mid.x + eye.x, mid.y + eye.y, 1.6);
     const controls = new V.OrbitControls(camera, renderer.domElement);
-    controls.target.set(0, mid, 0.8);
+    controls.target.set(mid.x, mid.y, 0.8);
     controls.update();
 
     let follow = true;
     const followBox = document.getElementById("mf-follow");
     if (followBox) followBox.addEventListener("change", () => { follow = followBox.checked; });
-    const centre = new THREE.Vector3();
+    const first = scene.children.find((o) => o.isURDFRobot);
+    const firstLane = lanes[data.human ? 1 : 0] || [0, 0];
+    const at = new THREE.Vector3();
     function draw(t) {
       movers.forEach((m) => m(t));
-      if (follow && data.robots.length) {
-        const first = scene.children.find((o) => o.isURDFRobot);
-        if (first) {
-          centre.set(first.position.x, mid, 0.8);
-          const shift = centre.clone().sub(controls.target);
-          controls.target.add(shift);
-          camera.position.add(shift);
-          controls.update();
-        }
+      if (follow && first) { // keep the figures' progress along the travel in view
+        const along = (first.position.x - firstLane[0]) * travel.x + (first.position.y - firstLane[1]) * travel.y;
+        at.set(mid.x, mid.y, 0.8).addScaledVector(travel, along);
+        const shift = at.clone().sub(controls.target);
+        controls.target.add(shift);
+        camera.position.add(shift);
+        controls.update();
       }
       renderer.render(scene, camera);
     }

@@ -43,7 +43,7 @@ def test_foot_box_bounds_are_the_sole_points() -> None:
     from stages.robot.frames import collision_bounds
 
     robot = load_robot("qinglong")
-    bounds = {b["body"]: b for b in collision_bounds(robot)}
+    bounds = {b["body"]: b for b in collision_bounds(robot.mj_model, robot.config.base_body)}
     for foot in robot.config.feet.values():
         sole = np.array(foot.sole_points_m)
         b = bounds[foot.body]
@@ -97,3 +97,18 @@ def test_package_uris_are_reported_unresolvable(tmp_path: Path) -> None:
     report = urdf_mesh_report(load_robot(tmp_path / "robot.yaml"))
     assert report["referenced"] == 31 and len(report["unresolvable"]) == 31
     assert urdf_mesh_report(load_robot("qinglong"))["unresolvable"] == []
+
+
+def test_frames_from_model_files_alone() -> None:
+    """Before a robot.yaml exists: the URDF (and MJCF) give the same joints and bounds."""
+    from stages.robot import load_robot
+    from stages.robot.frames import model_frames, robot_frames
+
+    robot = load_robot("unitree_g1")
+    full = robot_frames(robot)
+    bare = model_frames(robot.config.urdf_path, robot.config.mjcf_path)
+    by_name = {j["joint"]: j for j in bare["joints"]}
+    assert set(by_name) == set(robot.joint_names) and bare["base_body"] == "pelvis"
+    for j in full["joints"]:
+        assert by_name[j["joint"]] == j
+    assert bare["collision_bounds"] == full["collision_bounds"]

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 
@@ -30,7 +31,10 @@ def register(subparsers: Any) -> None:
     frames = sub.add_parser(
         "frames", help="each joint's origin and axis (parent link, base frame); collision bounds"
     )
-    frames.add_argument("name", help="robot name under robots/, or a path to a robot.yaml")
+    frames.add_argument(
+        "name", help="robot name under robots/, a path to a robot.yaml, or a URDF (no robot.yaml yet)"
+    )
+    frames.add_argument("--mjcf", type=Path, help="with a URDF: its MJCF, for collision bounds")
     frames.add_argument("--json", action="store_true", help="print one JSON object")
     frames.set_defaults(func=run_frames)
 
@@ -59,12 +63,15 @@ def run_check(args: argparse.Namespace) -> int:
 def run_frames(args: argparse.Namespace) -> int:
     """Print joint frames and collision bounds; the return value is the exit code."""
     from stages.robot import RobotConfigError, load_robot
-    from stages.robot.frames import format_frames, robot_frames
+    from stages.robot.frames import format_frames, model_frames, robot_frames
 
     try:
-        result = robot_frames(load_robot(args.name))
-    except RobotConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        if args.name.endswith(".urdf"):
+            result = model_frames(Path(args.name), args.mjcf)
+        else:
+            result = robot_frames(load_robot(args.name))
+    except (RobotConfigError, ValueError, OSError) as exc:
+        print(f"error: {args.name}: {exc}", file=sys.stderr)
         return 2
     print(json.dumps(result) if args.json else format_frames(result))
     return 0

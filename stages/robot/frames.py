@@ -8,12 +8,16 @@ the underside of the foot's collision geometry (so each body's collision bounds)
   joint frame's origin and its axis in the parent link's frame and in the base body's frame.
 * Collision bounds (from the MJCF, through MuJoCo): per body, the axis-aligned box around
   its collision geoms (``contype`` or ``conaffinity`` non-zero), in the body's frame and in
-  the base frame at q = 0. Meshes use their vertices (exact); primitives the corners of
+  the base frame at q = 0.
+
+``model_frames(urdf, mjcf)`` gives the same from the model files alone, before a
+robot.yaml exists (the first step of adding a robot). Meshes use their vertices (exact); primitives the corners of
   their local bounding box (a box, a sphere's cube, a capsule's or cylinder's prism).
 """
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -26,18 +30,18 @@ def _r(v: np.ndarray, digits: int = 6) -> list[float]:
     return [round(float(x), digits) + 0.0 for x in v]
 
 
-def joint_frames(robot: Robot) -> list[dict[str, Any]]:
-    """Per actuated joint: parent/child link, origin and axis in the parent and base frames."""
+def joint_frames(model: Any, joint_names: list[str] | tuple[str, ...]) -> list[dict[str, Any]]:
+    """Per joint of a Pinocchio model (free-flyer root): parent/child link, origin and axis
+    in the parent link's frame and in the base frame, at q = 0."""
     import pinocchio as pin
 
-    model = robot.pin_model
     data = model.createData()
     q = pin.neutral(model)
     pin.forwardKinematics(model, data, q)
     pin.updateFramePlacements(model, data)
     pin.computeJointJacobians(model, data, q)
     out = []
-    for name in robot.joint_names:
+    for name in joint_names:
         jid = model.getJointId(name)
         jframe = model.frames[model.getFrameId(name, pin.FrameType.JOINT)]
         parent = model.frames[jframe.parentFrame].name
@@ -87,15 +91,14 @@ def _geom_points(m: Any, g: int) -> np.ndarray:
     return local @ R.reshape(3, 3).T + m.geom_pos[g]
 
 
-def collision_bounds(robot: Robot) -> list[dict[str, Any]]:
-    """Per MuJoCo body with collision geoms: geom kinds and bounds in body and base frames."""
+def collision_bounds(m: Any, base_body: str) -> list[dict[str, Any]]:
+    """Per MuJoCo body with collision geoms: geom kinds and bounds in body and base frames,
+    at the model's ``qpos0`` (joints at 0)."""
     import mujoco
 
-    m = robot.mj_model
     d = mujoco.MjData(m)
-    d.qpos[:] = robot.qpos_mj(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(robot.n_joints))
     mujoco.mj_kinematics(m, d)
-    base = m.body(robot.config.base_body).id
+    base = m.body(base_body).id
     Rb, pb = d.xmat[base].reshape(3, 3), d.xpos[base]
     collides = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
     out = []
@@ -116,13 +119,30 @@ def collision_bounds(robot: Robot) -> list[dict[str, Any]]:
 
 
 def robot_frames(robot: Robot) -> dict[str, Any]:
-    """The ``robot frames --json`` object."""
+    """The ``robot frames --json`` object of a configured robot."""
     return {
         "robot": robot.name,
         "base_body": robot.config.base_body,
-        "joints": joint_frames(robot),
-        "collision_bounds": collision_bounds(robot),
+        "joints": joint_frames(robot.pin_model, robot.joint_names),
+        "collision_bounds": collision_bounds(robot.mj_model, robot.config.base_body),
     }
+
+
+def model_frames(urdf: Path, mjcf: Path | None = None) -> dict[str, Any]:
+    """The same from the model files alone, before any robot.yaml exists: every non-fixed
+    URDF joint in URDF order, the root link as base, bounds when an MJCF is given."""
+    import mujoco
+    import pinocchio as pin
+
+    model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    base = next(f.name for f in model.frames if f.type == pin.FrameType.BODY and f.parentJoint == 1)
+    return {
+        "robot": urdf.stem,
+        "base_body": base,
+        "joints": joint_frames(model, [model.names[j] for j in range(2, model.njoints)]),
+        "collision_bounds": [] if mjcf is None
+        else collision_bounds(mujoco.MjModel.from_xml_path(str(mjcf)), base),
+    }  # fmt: skip
 
 
 def _v(x: list[float], width: int = 7, digits: int = 4) -> str:

@@ -1,0 +1,126 @@
+"""Fidelity benchmark: does the retarget look like the human? NLP vs the mink baseline.
+
+    python benchmarks/fidelity_bench.py                       # every shipped clip, both robots
+    python benchmarks/fidelity_bench.py --robots unitree_g1 --clips goose_step --json out.json
+
+Per clip and robot, in one run: the whole-trajectory NLP (``retarget_nlp``, default
+weights) and mink (``retarget_mink``) on the same mapping, scored by the same
+``trajectory_metrics`` (docs/metrics.md): limb-direction error per limb and overall (deg),
+upper-arm abduction offset, foot lift ratio, self-collision frames, and the hard
+constraints (limits, velocity, penetration). The goal columns of issue 14: overall error
+no worse than mink's, no limb worse by more than 1 deg, lift ratio within 10 % of 1
+(``-`` when the human's feet do not lift), and >= 300 output frames/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from retarget_bench import CLIPS, load_clip  # noqa: E402
+
+LIMB_GAP_DEG = 1.0  # a limb may be at most this much worse than mink's
+LIFT_TOL = 0.10  # |lift ratio - 1| at most this
+FPS_GOAL = 300.0
+
+
+def run(robot, clip: str, motion) -> list[dict]:
+    from stages.retarget.baselines import start_joints
+    from stages.retarget.metrics import trajectory_metrics
+    from stages.retarget.mink_ik import retarget_mink
+    from stages.retarget.solve import base_reference, retarget_nlp
+
+    res = retarget_nlp(motion, robot, 30.0)
+    q_ref, base = base_reference(robot, res.targets)
+    mk = retarget_mink(robot, res.targets, np.concatenate([base[0], q_ref[0], start_joints(robot)]))
+    rows = []
+    for method, qpos, seconds in (("nlp", res.qpos, res.seconds["total"]),
+                                  ("mink", mk.qpos, mk.seconds + res.seconds["map"])):  # fmt: skip
+        row = trajectory_metrics(robot, qpos, 30.0, res.targets.positions_m, res.contact,
+                                 res.targets.human_m)  # fmt: skip
+        row.update(method=method, clip=clip, robot=robot.name,
+                   fps_solved=qpos.shape[0] / max(seconds, 1e-9))  # fmt: skip
+        rows.append(row)
+    nlp, mink = rows
+    gaps = {k: v - mink["limb_dir_err_deg"][k] for k, v in nlp["limb_dir_err_deg"].items()}
+    lift = nlp["foot_lift_ratio"]
+    nlp["goals"] = {
+        "overall_le_mink": gaps["overall"] <= 0.0,
+        "worst_limb_gap_deg": max(v for k, v in gaps.items() if k != "overall"),
+        "limbs_within_1deg": all(v <= LIMB_GAP_DEG for k, v in gaps.items() if k != "overall"),
+        "lift_within_10pct": None if lift is None else abs(lift - 1.0) <= LIFT_TOL,
+        "fps_ge_300": nlp["fps_solved"] >= FPS_GOAL,
+    }
+    return rows
+
+
+def table(rows: list[dict]) -> str:
+    head = ("clip", "robot", "method", "fps", "overall", "up.arm L/R", "forearm L/R",
+            "thigh L/R", "shin L/R", "trunk", "abd. off L/R", "lift", "self-coll %", "pen %",
+            "vel viol", "goals")  # fmt: skip
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        d, ab, lift = (
+            r["limb_dir_err_deg"],
+            r["upper_arm_abduction_offset_deg"],
+            r["foot_lift_ratio"],
+        )
+
+        def lr(limb: str, d=d) -> str:
+            return f"{d['left_' + limb]:.1f}/{d['right_' + limb]:.1f}"
+
+        g = r.get("goals")
+        goals = "" if g is None else " ".join([
+            "overall" if g["overall_le_mink"] else "OVERALL",
+            "limbs" if g["limbs_within_1deg"] else f"LIMB+{g['worst_limb_gap_deg']:.1f}",
+            {None: "", True: "lift", False: "LIFT"}[g["lift_within_10pct"]],
+            "fps" if g["fps_ge_300"] else "FPS",
+        ])  # fmt: skip
+        out.append("| " + " | ".join([
+            r["clip"], r["robot"], r["method"], f"{r['fps_solved']:.0f}", f"{d['overall']:.2f}",
+            lr("upper_arm"), lr("forearm"), lr("thigh"), lr("shin"), f"{d['trunk']:.1f}",
+            "/".join("-" if ab[s] is None else f"{ab[s]:+.1f}" for s in ("left", "right")),
+            "-" if lift is None else f"{lift:.2f}", f"{r['self_collision_frames_pct']:.0f}",
+            f"{r['penetration_frames_pct']:.1f}", str(r["velocity_violations"]), goals,
+        ]) + " |")  # fmt: skip
+    return "\n".join(out)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", nargs="+", default=["qinglong", "unitree_g1"])
+    ap.add_argument("--clips", nargs="+", default=list(CLIPS), choices=list(CLIPS))
+    ap.add_argument("--max-seconds", type=float, default=None)
+    ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "fidelity_bench.json")
+    args = ap.parse_args()
+    from stages.robot import load_robot
+
+    rows = []
+    for name in args.robots:
+        robot = load_robot(name)
+        for clip in args.clips:
+            rows += run(robot, clip, load_clip(clip, args.max_seconds))
+            print(table(rows[-2:]).splitlines()[-2:], flush=True)
+    print("\n" + table(rows))
+    nlp = [r for r in rows if r["method"] == "nlp"]
+    for key in ("overall_le_mink", "limbs_within_1deg", "lift_within_10pct", "fps_ge_300"):
+        vals = [r["goals"][key] for r in nlp if r["goals"][key] is not None]
+        print(f"{key}: {sum(vals)} of {len(vals)}")
+    args.json.write_text(json.dumps(rows, indent=1, default=float) + "\n")
+    print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

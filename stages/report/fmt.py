@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import html
 from typing import Any
 
 from stages.report.config import unit_table
 
 
+@functools.lru_cache(maxsize=4096)
 def unit_of(key: str) -> str | None:
     """The unit of a metric key (units.yaml); None when the table does not know it."""
     return unit_table().unit(key)

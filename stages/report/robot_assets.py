@@ -8,7 +8,8 @@ opened from ``file://`` may not fetch files (Chromium blocks fetch/XHR there) bu
 ``FACE_BUDGET`` triangles per robot: the shipped robots have 0.3-0.55 M triangles (27 and
 19 MB of STL), which would make every report tens of MB; 24 k triangles keep a robot
 recognisable link by link at about 1.6 MB. The file is rebuilt only when the URDF, a mesh,
-the budget or this format changes (``.stamp``).
+the budget or this format changes (``.stamp``, from the robot folder's file sizes and
+times).
 """
 
 from __future__ import annotations
@@ -30,22 +31,19 @@ STAMP = ".stamp"
 
 def robot_asset(robot: str, assets_dir: Path) -> tuple[Path, dict]:
     """Write (if stale) ``assets_dir/robots/<robot>/robot.js``; return it and its facts."""
-    from stages.robot.config import load_config
+    from stages.robot.config import find_robot_yaml, load_config
 
-    cfg = load_config(robot)
-    urdf = (cfg.root / cfg.urdf).resolve()
-    text = urdf.read_text()
-    meshes = {name: _mesh_path(urdf, name) for name in visual_meshes(text)}
-    h = hashlib.sha256(f"{ASSET_FORMAT}|{FACE_BUDGET}|".encode() + text.encode())
-    for name, path in sorted(meshes.items()):
-        h.update(name.encode() + b"\0" + path.read_bytes())
-    stamp = h.hexdigest()
-    out_dir = assets_dir / "robots" / cfg.name
-    js = out_dir / "robot.js"
-    facts_file = out_dir / "facts.json"
+    folder = find_robot_yaml(robot).parent
+    stamp = _stamp(folder)
+    out_dir = assets_dir / "robots" / folder.name
+    js, facts_file = out_dir / "robot.js", out_dir / "facts.json"
     fresh = js.is_file() and facts_file.is_file() and (out_dir / STAMP).is_file()
     if fresh and (out_dir / STAMP).read_text() == stamp:
         return js, json.loads(facts_file.read_text())
+    cfg = load_config(folder / "robot.yaml")
+    urdf = (cfg.root / cfg.urdf).resolve()
+    text = urdf.read_text()
+    meshes = {name: _mesh_path(urdf, name) for name in visual_meshes(text)}
     loaded = {name: read_stl(path) for name, path in meshes.items()}
     total = sum(len(f) for _, f in loaded.values())
     keep = min(1.0, FACE_BUDGET / max(total, 1))
@@ -68,6 +66,17 @@ def robot_asset(robot: str, assets_dir: Path) -> tuple[Path, dict]:
     _write(facts_file, json.dumps(facts))
     _write(out_dir / STAMP, stamp)
     return js, facts
+
+
+def _stamp(folder: Path) -> str:
+    """The robot folder's file names, sizes and times, the budget and this format: what
+    the asset is made from (checked on every report, so it must not read the meshes)."""
+    h = hashlib.sha256(f"{ASSET_FORMAT}|{FACE_BUDGET}|{MIN_FACES}".encode())
+    for p in sorted(folder.rglob("*")):
+        if p.is_file():
+            st = p.stat()
+            h.update(f"{p.relative_to(folder)}:{st.st_size}:{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()
 
 
 def _write(path: Path, text: str) -> None:

@@ -113,8 +113,9 @@ def _media(ctx: ReportContext, stages: list[str], item: str, page_dir: Path) -> 
                 f"<figure><video controls muted preload='metadata' src='{rel}'></video>{cap}</figure>"
             )
         elif len(pictures) < MAX_PICTURES:
+            wide = " class='wide'" if p.name == PREVIEW else ""
             pictures.append(
-                f"<figure><a href='{rel}'><img loading='lazy' src='{rel}' alt='{esc(p.stem)}'></a>{cap}</figure>"
+                f"<figure{wide}><a href='{rel}'><img loading='lazy' src='{rel}' alt='{esc(p.stem)}'></a>{cap}</figure>"
             )
     if not videos and not pictures:
         return ""

@@ -8,6 +8,8 @@ from typing import Any
 
 from stages.report.config import unit_table
 
+MAX_LIST = 8  # longer lists of numbers are summarised
+
 
 @functools.lru_cache(maxsize=4096)
 def unit_of(key: str) -> str | None:
@@ -28,6 +30,8 @@ def value(v: Any, key: str) -> str:
         return _with_unit(_num(v), key)
     if isinstance(v, (list, tuple)):
         if v and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            if len(v) > MAX_LIST:  # a per-frame or per-joint series: its size and range
+                return _with_unit(f"{len(v)} values, {_num(min(v))} to {_num(max(v))}", key)
             return _with_unit("[" + ", ".join(_num(x) for x in v) + "]", key)
         return html.escape(", ".join(str(x) for x in v))
     return html.escape(str(v))

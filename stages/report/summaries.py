@@ -7,6 +7,7 @@ import csv
 from pathlib import Path
 
 from runner.report import ReportContext
+from stages.report.clip_page import clip_href
 from stages.report.fmt import esc, value
 
 PALETTE = ("#4e79a7", "#f28e2b", "#59a14f", "#e15759", "#76b7b2", "#edc948", "#b07aa1", "#ff9da7")
@@ -95,7 +96,7 @@ def synthesis_html(ctx: ReportContext, synth_stages: list[str]) -> str:
             if not sources:
                 continue
             fps = float(metrics.get("fps") or 0) or None
-            parts.append(_synth_block(s, item, sources, metrics, fps))
+            parts.append(_synth_block(s, item, sources, metrics, fps, ctx.report_dir))
     if not parts:
         return ""
     return (
@@ -113,7 +114,7 @@ def _read_sources(path: Path) -> list[dict]:
 
 
 def _synth_block(
-    stage: str, item: str, sources: list[dict], metrics: dict, fps: float | None
+    stage: str, item: str, sources: list[dict], metrics: dict, fps: float | None, report_dir: Path
 ) -> str:
     n = max(int(r["out_end"]) for r in sources) + 1
     rate = fps or 1.0
@@ -161,7 +162,13 @@ def _synth_block(
         "feet_jump_max_m",
     )
     facts = " · ".join(f"{esc(k)} {value(metrics[k], k)}" for k in keys if k in metrics)
-    return f"<h3>{esc(stage)} / {esc(item)}</h3><p>{facts}</p>{svg}"
+    page = clip_href(item)
+    link = (
+        f" · <a href='{esc(page)}'>its clip page and 3D player</a>"
+        if (report_dir / page).is_file()
+        else ""
+    )
+    return f"<h3>{esc(stage)} / {esc(item)}</h3><p>{facts}{link}</p>{svg}"
 
 
 def _nice_ticks(end: float) -> list[float]:

@@ -95,6 +95,7 @@ def test_clip_page_and_player(report: Path) -> None:
         page.dispatch_event("#mf-slider", "input")
         assert page.get_attribute("#mf-frame", "data-frame") == "120"
         assert page.query_selector(".nounit") is None
+        assert page.evaluate("() => document.documentElement.scrollWidth <= window.innerWidth")
         assert page.query_selector_all("#mf-plots .uplot")  # the joint plots were drawn
         pictures = page.eval_on_selector_all("img", "is => is.map(i => [i.alt, i.naturalWidth])")
         assert ["preview", 3 * 96] in pictures  # no video: the kinematic preview stands in

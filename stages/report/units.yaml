@@ -31,7 +31,28 @@ keys:
   seconds: s
   realtime_factor: × real time
   realtime_factor_cpu: × real time
-  transition_accel_ratio_max: × median
+  transition_accel_ratio_max: × reference
+  transition_accel_ratio_raw_max: × reference
+  transition_speed_ratio_max: × reference
+  source_accel_ratio: × reference
+  speed_ratio: × reference
+  accel_ratio: × reference
+  accel_ratio_raw: × reference
+  reference_accel_p99_median: rad/s²
+  threshold: (graph cost)
+  fps: frames/s
+  n_nodes: count
+  n_nodes_kept: count
+  n_edges: count
+  n_edges_kept: count
+  points: points
+  foot_lift_ratio: × human
+  foot_height_corr: (Pearson r)
+  mu: (friction coefficient)
+  friction_use_mean: × μ
+  friction_use_p95: × μ
+  friction_use_max: × μ
+  post_clip_joints: rad
   precision: ""
   recall: ""
   A: count
@@ -49,7 +70,7 @@ keys:
   n_frames: frames
   n_transitions: count
   used_columns: count
-  cost: ""
+  cost: (graph cost)
 suffixes:
   _m: m
   _mm: mm
@@ -59,12 +80,19 @@ suffixes:
   _rad_s: rad/s
   _deg: deg
   _s: s
+  _seconds: s
   _ms: ms
   _hz: Hz
   _pct: "%"
   _n: N
   _nm: N·m
   _kg: kg
+  _kg_m2: kg·m²
+  _m3: m³
+  _n_m: N/m
+  _n_s_m: N·s/m
+  _nm_rad: N·m/rad
+  _nm_s_rad: N·m·s/rad
   _bw: × body weight
   _weight_ratio: × body weight
   _frames: frames

@@ -5,6 +5,8 @@ two-arm shoulder sine (free base), and a real retargeted clip: ``--clip`` (defau
 131_01, "Start Walk Stop", seconds 2-6) through ingest -> retarget with ``runner run`` in
 ``--work`` (cached after the first run), validated assisted (upright throughout) and free
 without ``stop_on_fall`` (the robot falls and lies on the floor: contacts everywhere).
+Every free-base case also runs with ``controller: wbc`` (the whole-body controller, one QP
+per 2 ms step = 500 Hz, stopped at a fall): its goal is >= 5x realtime per core on G1.
 The realtime factor is simulated seconds per second of the stepping loop (model
 compilation and metrics excluded; printed separately), by the wall clock and by this
 process's CPU time (``_cpu``): on a machine shared with other jobs the CPU time is the
@@ -38,7 +40,7 @@ from stages.validate.metrics import compute_metrics
 from stages.validate.placement import standing_trajectory
 from stages.validate.reference import sample_reference
 from stages.validate.sim import build_model, simulate
-from stages.validate.stage import ValidateParams
+from stages.validate.stage import ValidateParams, whole_body_controller
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOTS = ("qinglong", "unitree_g1")
@@ -79,24 +81,33 @@ def cases(robot, seconds: float, clip_traj: Path | None):
 
 
 def bench(
-    robot, name: str, mode: str, traj: RobotTrajectory, stop_on_fall: bool, timestep_s
-) -> dict:
+    robot, name: str, mode: str, traj: RobotTrajectory, stop_on_fall: bool, timestep_s,
+    controller: str = "pd",
+) -> dict:  # fmt: skip
     q0 = traj.qpos[0]
     t0 = time.perf_counter()
     g = validation_gains(robot, "config", 4.0 if mode != "fixed" else 0.0, q0[:3], q0[3:7], q0[7:])
-    sm = build_model(robot, mode, g.kp, g.kd, q0[:3], q0[3:7], timestep_s=timestep_s)
-    build_s = time.perf_counter() - t0
+    wbc = controller == "wbc"
+    kp, kd = (g.kp * 0.0, g.kd * 0.0) if wbc else (g.kp, g.kd)  # wbc: torques pass through
+    sm = build_model(robot, mode, kp, kd, q0[:3], q0[3:7], timestep_s=timestep_s)
     ref = sample_reference(traj, sm.model.opt.timestep)
+    ctrl = None
+    if wbc:  # the stage's own construction (model, targets, stance schedule)
+        params = ValidateParams(mode=mode, controller="wbc", timestep_s=timestep_s)
+        ctrl = whole_body_controller(robot, traj, sm, ref, params, Path(name))
+    build_s = time.perf_counter() - t0
     stop = (0.3, 1.0) if stop_on_fall else None
     log = simulate(
-        sm, robot, ref, log_every=max(1, round(0.005 / sm.model.opt.timestep)), stop_on_fall=stop
-    )
+        sm, robot, ref, log_every=max(1, round(0.005 / sm.model.opt.timestep)), stop_on_fall=stop,
+        controller=ctrl,
+    )  # fmt: skip
     t1 = time.perf_counter()
     m = compute_metrics(robot, sm, log, ref.at(log.step_index))
     return {
         "robot": robot.name,
         "case": name,
         "mode": mode,
+        "controller": controller,
         "dt_s": float(sm.model.opt.timestep),
         "simulated_s": m["simulated_s"],
         "loop_s": round(log.wall_s, 4),
@@ -120,6 +131,7 @@ def main() -> None:
     ap.add_argument("--no-clip", action="store_true", help="skip the retargeted clip")
     ap.add_argument("--work", type=Path, default=Path("/tmp/motionforge_validate_bench"))
     ap.add_argument("--robots", nargs="+", default=list(ROBOTS))
+    ap.add_argument("--wbc-only", action="store_true", help="skip the MJCF-step PD rows")
     args = ap.parse_args()
     clips = (
         {}
@@ -134,9 +146,11 @@ def main() -> None:
         own_dt = float(robot.mj_model.opt.timestep)
         for case, mode, traj, stop in cases(robot, args.seconds, clips.get(name)):
             rows.append(bench(robot, case, mode, traj, stop, default_dt))
-            if own_dt != default_dt and mode != "fixed":  # also at the MJCF's own step
-                rows.append(bench(robot, case, mode, traj, stop, None))
-    cols = ["robot", "case", "mode", "dt_s", "simulated_s", "realtime_factor", "realtime_factor_cpu", "us_per_step", "self_contacts_mean", "fell", "build_s", "metrics_s"]  # fmt: skip
+            if own_dt != default_dt and mode != "fixed" and not args.wbc_only:
+                rows.append(bench(robot, case, mode, traj, stop, None))  # the MJCF's own step
+            if mode == "free":  # the whole-body controller beside PD, same case, 500 Hz
+                rows.append(bench(robot, case, mode, traj, True, default_dt, "wbc"))
+    cols = ["robot", "case", "mode", "controller", "dt_s", "simulated_s", "realtime_factor", "realtime_factor_cpu", "us_per_step", "self_contacts_mean", "fell", "build_s", "metrics_s"]  # fmt: skip
     print(" | ".join(cols))
     for r in rows:
         print(" | ".join(str(r[c]) for c in cols))

@@ -172,3 +172,19 @@ def test_a_schedule_naming_unknown_feet_is_a_one_line_error(tmp_path):
     )  # fmt: skip
     with pytest.raises(StageError, match="left_paw.*is not a foot of robot unitree_g1"):
         run_stage(traj, tmp_path)
+
+
+def test_support_polygon_geometry():
+    from stages.robot.dynamics import (
+        closest_point_in_polygon,
+        convex_hull,
+        distance_outside_polygon,
+    )
+
+    square = convex_hull(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]], float))
+    assert len(square) == 4  # the interior point is dropped
+    assert distance_outside_polygon(np.array([0.5, 0.5]), square) == 0.0
+    assert distance_outside_polygon(np.array([2.0, 0.5]), square) == pytest.approx(1.0)
+    np.testing.assert_allclose(closest_point_in_polygon(np.array([2.0, 0.5]), square), [1.0, 0.5])
+    np.testing.assert_allclose(closest_point_in_polygon(np.array([-1.0, -1.0]), square), [0.0, 0.0])
+    np.testing.assert_allclose(closest_point_in_polygon(np.array([0.3, 0.6]), square), [0.3, 0.6])

@@ -41,6 +41,8 @@ if TYPE_CHECKING:
 GRAVITY_M_S2 = 9.81
 FORCE_REGULARISATION = 1e-6  # of the contact QP, forces in body weights
 FRICTION_MIN_LOAD_BW = 0.01  # friction use counted for feet carrying at least this
+CONTACT_HEIGHT_M = 0.03  # a sole point this close to the floor can be in contact
+CONTACT_SPEED_M_S = 0.3  # ... when its foot moves slower than this
 FLIGHT_FORCE_BW = 0.05  # needed vertical force below 5 % of the weight: no ZMP (flight)
 
 
@@ -144,8 +146,8 @@ def detect_contacts(
     points_m: np.ndarray,
     point_foot: np.ndarray,
     fps: float,
-    height_m: float = 0.03,
-    speed_m_s: float = 0.3,
+    height_m: float = CONTACT_HEIGHT_M,
+    speed_m_s: float = CONTACT_SPEED_M_S,
     point_tol_m: float = 0.01,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(foot (T, F), point (T, P))`` contact from sole point heights and speeds.
@@ -373,7 +375,7 @@ def _friction_use(
 
 
 # --------------------------------------------------------------------------- ZMP
-def _hull(points: np.ndarray) -> np.ndarray:
+def convex_hull(points: np.ndarray) -> np.ndarray:
     """Convex hull (counter-clockwise) of 2-D points, monotone chain."""
     pts = sorted(map(tuple, np.round(points, 12)))
     if len(pts) <= 2:
@@ -396,6 +398,26 @@ def _hull(points: np.ndarray) -> np.ndarray:
 
     lower, upper = half(pts), half(reversed(pts))
     return np.array(lower[:-1] + upper[:-1])
+
+
+def closest_point_in_polygon(p: np.ndarray, hull: np.ndarray) -> np.ndarray:
+    """The point of the convex polygon ``hull`` (ccw, >= 1 vertex) closest to ``p``."""
+    m = len(hull)
+    if m == 1:
+        return hull[0].copy()
+    inside = m > 2
+    best, best_d = hull[0], np.inf
+    for i in range(m if m > 2 else 1):
+        a, b = hull[i], hull[(i + 1) % m]
+        e = b - a
+        if m > 2 and e[0] * (p[1] - a[1]) - e[1] * (p[0] - a[0]) < 0:
+            inside = False
+        t = min(max(float(np.dot(p - a, e) / max(np.dot(e, e), 1e-18)), 0.0), 1.0)
+        c = a + t * e
+        dist = float(np.hypot(*(p - c)))
+        if dist < best_d:
+            best, best_d = c, dist
+    return p.copy() if inside else best
 
 
 def distance_outside_polygon(p: np.ndarray, hull: np.ndarray) -> float:
@@ -430,7 +452,7 @@ def _zmp(
         if F[k, 2] < FLIGHT_FORCE_BW * weight or not point_on[k].any():
             continue
         zmp[k] = (-n_origin[k, 1] / F[k, 2], n_origin[k, 0] / F[k, 2])
-        outside[k] = distance_outside_polygon(zmp[k], _hull(pts[k, point_on[k], :2]))
+        outside[k] = distance_outside_polygon(zmp[k], convex_hull(pts[k, point_on[k], :2]))
     return zmp, outside
 
 

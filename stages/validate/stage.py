@@ -155,7 +155,7 @@ class ValidateStage(Stage):
         ref = sample_reference(traj, dt, params.duration_s, params.interpolation)
         log_every = max(1, int(round(1.0 / (params.log_hz * dt))))
         stop = (params.fall_height_drop_m, params.fall_tilt_rad) if params.stop_on_fall else None
-        controller = _whole_body_controller(robot, traj, sm, ref, params, path) if wbc else None
+        controller = whole_body_controller(robot, traj, sm, ref, params, path) if wbc else None
         log = simulate(
             sm,
             robot,
@@ -243,7 +243,7 @@ class ValidateStage(Stage):
         (out_dir / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2) + "\n")
 
 
-def _whole_body_controller(robot, traj, sm, ref, params: ValidateParams, path: Path):
+def whole_body_controller(robot, traj, sm, ref, params: ValidateParams, path: Path):
     """The ``wbc`` controller for this run: its model, the reference's task targets and
     the stance schedule (the trajectory's ``contacts``, else detected from its soles)."""
     from runner.errors import StageError

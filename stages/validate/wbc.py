@@ -38,7 +38,12 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from stages.robot.dynamics import GRAVITY_M_S2
+from stages.robot.dynamics import (
+    CONTACT_HEIGHT_M,
+    GRAVITY_M_S2,
+    closest_point_in_polygon,
+    convex_hull,
+)
 
 if TYPE_CHECKING:
     from stages.robot import Robot
@@ -69,7 +74,11 @@ WEIGHTS = {
     "wrench": 1e-2,
 }
 WRENCH_MOMENT_UNIT_M = 0.1  # moments are scaled by body weight x this lever
-LANDING_DEPTH_M = 0.02  # a foot due in stance but not touching aims this far below its reference
+SWITCH_DEBOUNCE_STEPS = 5  # a stance foot's switch must be off this many steps to drop it
+SUPPORT_MARGIN_M = 0.02  # the COM target stays this far inside the support polygon
+SUPPORT_REFRESH_STEPS = 25  # the support polygon is rebuilt this often (and on a switch)
+LANDING_DEPTH_M = 0.02
+CATCH_HEIGHT_M = 0.06  # a swing foot this low is put down when the COM leaves the support  # a foot due in stance but not touching aims this far below its reference
 OFFSET_TIME_CONSTANT_S = 0.1  # low-pass of the stance feet's offset from their reference
 FORCE_MAX_BW = 5.0  # bound of a foot's normal force, body weights (numerics only)
 
@@ -379,6 +388,21 @@ class WbcController:
         self.joint_ff *= -self.w_post  # enters the gradient directly
         self.base_w_ff = self.kd["base"] * targets.base_ang_vel
 
+        # a touching foot whose reference sole is near the floor carries weight too
+        self.low_ref = targets.foot_pos[:, :, 2] < CONTACT_HEIGHT_M
+        # sole rectangles shrunk by the margin, corners in the sole frames (z = 0)
+        corners = []
+        for front, back, left, right in frames.sole_half_m:
+            fx, bx = max(front - SUPPORT_MARGIN_M, 0.005), max(back - SUPPORT_MARGIN_M, 0.005)
+            ly, ry = max(left - SUPPORT_MARGIN_M, 0.005), max(right - SUPPORT_MARGIN_M, 0.005)
+            corners.append([[fx, ly, 0.0], [fx, -ry, 0.0], [-bx, ly, 0.0], [-bx, -ry, 0.0]])
+        self.corners = np.array(corners)  # (F, 4, 3)
+        self.untouched = np.zeros(F, dtype=int)  # steps since each switch last saw contact
+        self.last_stance = np.zeros(F, dtype=bool)
+        self.hull = None
+        self.hull_key = None
+        self.hull_age = 0
+
         self.q, self.v, self.zero = np.zeros(model.nq), np.zeros(nv), np.zeros(nv)
         self.R9 = np.zeros(9)
         self.R = self.R9.reshape(3, 3)
@@ -391,6 +415,31 @@ class WbcController:
             np.zeros((N, H, 3)), np.zeros((N, F), dtype=bool), np.ones(N, dtype=bool),
             np.zeros(N),
         )  # fmt: skip
+
+    def _support_target(self, stance: np.ndarray, feet, target: np.ndarray) -> np.ndarray | None:
+        """The horizontal point of the support feet's polygon (sole rectangles shrunk
+        by ``SUPPORT_MARGIN_M``) closest to ``target``; None when ``target`` is inside or
+        no foot is in stance. The polygon is rebuilt on a contact switch and every
+        ``SUPPORT_REFRESH_STEPS`` steps (stance feet do not move)."""
+        if not stance.any():
+            return None
+        key = tuple(stance)
+        self.hull_age += 1
+        if key != self.hull_key or self.hull_age >= SUPPORT_REFRESH_STEPS:
+            pts = [
+                feet[f].translation + self.corners[f] @ feet[f].rotation.T
+                for f in np.flatnonzero(stance)
+            ]
+            self.hull = convex_hull(np.concatenate(pts)[:, :2])
+            self.hull_key, self.hull_age = key, 0
+            # inside test: n_i . p <= c_i for every edge (outward normals of the ccw hull)
+            e = np.roll(self.hull, -1, axis=0) - self.hull
+            self.edge_n = np.stack([e[:, 1], -e[:, 0]], axis=1)
+            self.edge_c = np.einsum("ij,ij->i", self.edge_n, self.hull)
+        p = target[:2]
+        if len(self.hull) > 2 and np.all(self.edge_n @ p <= self.edge_c):
+            return None
+        return closest_point_in_polygon(p, self.hull)
 
     def _state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Pinocchio ``q``, ``v`` from MuJoCo's (free joint: world linear velocity, body
@@ -419,7 +468,12 @@ class WbcController:
         if self.upper_only:  # older Pinocchio fills only the upper triangle
             M = np.triu(M) + np.triu(M, 1).T
         h = data.nle if self.damping is None else data.nle + self.damping * v
-        stance = tg.stance[k] & touching
+        # contact switches debounced: a stance foot stays in stance through a short
+        # loss of contact (MuJoCo's soft contacts flicker at the sole's corners)
+        self.untouched = np.where(touching, 0, self.untouched + 1)
+        held = touching | (self.last_stance & (self.untouched <= SWITCH_DEBOUNCE_STEPS))
+        stance = (tg.stance[k] | self.low_ref[k]) & held
+        self.last_stance = stance
 
         # the stance feet's horizontal offset from their reference (targets move with them)
         feet = [data.oMf[fid] for fid in self.fr.sole]
@@ -431,6 +485,12 @@ class WbcController:
             d[2] = 0.0
             self.offset += self.alpha * (d - self.offset)
         off = self.offset
+
+        # the COM target: the reference's, or the closest point over the support polygon
+        com_target = tg.com[k] + off
+        # support: the stance feet and those due down within the contact height (landing)
+        landing = np.array([feet[f].translation[2] < CONTACT_HEIGHT_M for f in range(F)])
+        inside = self._support_target(stance | (tg.stance[k] & landing), feet, com_target)
 
         Jv, bv, wv = self.Jv, self.bv, self.wv
         kp, kd = self.kp["foot"], self.kd["foot"]
@@ -450,14 +510,19 @@ class WbcController:
                 continue
             p = feet[f].translation
             e_p = tg.foot_pos[k, f] + off - p
-            if tg.stance[k, f]:  # due down but not touching: aim below the reference
-                e_p[2] -= LANDING_DEPTH_M
             vel = J @ v
             vel *= kd
             vel += drift
             bv[r : r + 3] = self.foot_ff[k, f] + kp * (off - p) - vel[:3]
-            if tg.stance[k, f]:
+            if tg.stance[k, f]:  # due down but not touching: aim below the reference
+                e_p[2] -= LANDING_DEPTH_M
                 bv[r + 2] -= kp * LANDING_DEPTH_M
+            elif inside is not None and p[2] < CATCH_HEIGHT_M:
+                # the COM has left the support polygon and this foot is close to the
+                # floor: put it down (a recovery step) instead of following the reference
+                drop = p[2] + LANDING_DEPTH_M - tg.foot_pos[k, f, 2]
+                e_p[2] -= drop
+                bv[r + 2] -= kp * drop
             e_r = pin.log3(tg.foot_rot[k, f] @ feet[f].rotation.T)
             e_r *= kp
             bv[r + 3 : r + 6] = self.foot_rot_ff[k, f] + e_r - vel[3:]
@@ -469,9 +534,14 @@ class WbcController:
         inv_m = 1.0 / self.mass
         np.multiply(Ag[:3], inv_m, out=Jv[r : r + 3])
         c = data.com[0]
-        e_c = tg.com[k] + off - c
         kp, kd = self.kp["com"], self.kd["com"]
-        bv[r : r + 3] = self.com_ff[k] + kp * (off - c) - kd * data.vcom[0] - inv_m * dhg.linear
+        e_c = com_target - c
+        if inside is None:  # the reference COM is over the support polygon: track it
+            bv[r : r + 3] = self.com_ff[k] + kp * (off - c) - kd * data.vcom[0] - inv_m * dhg.linear
+        else:  # it is not (it could not stay up there): hold the closest point inside
+            e_c[:2] = inside - c[:2]
+            bv[r : r + 3] = kp * e_c - kd * data.vcom[0] - inv_m * dhg.linear
+            bv[r + 2] += self.com_ff[k, 2] - kp * tg.com[k, 2]  # height: as the reference
         Jv[r + 3 : r + 6] = Ag[3:]
         bv[r + 3 : r + 6] = self.mom_ff[k] - self.k_momentum * data.hg.angular - dhg.angular
         r += 6

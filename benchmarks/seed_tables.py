@@ -91,26 +91,16 @@ def _features(items: list[str]) -> dict[str, Any]:
 
 def _score(feats: dict[str, Any], kind: str, params) -> dict[str, Any]:
     """Pooled A / Q / M, precision, recall, frame accuracy of one setting over the items."""
-    from stages.labels import detected_accuracy, item_spans, item_truth, match_cuts, read_labels
-    from stages.segment.run import segment_matrix
+    from stages.labels import read_labels
+    from stages.segment.sweep import labelled_clip, score_setting
 
     labels = read_labels(CMU / "labels.csv")
-    a = q = m = 0
-    acc_num = acc_den = 0.0
-    per = {}
-    for item, d in feats.items():
-        fm = d[kind]
-        cuts = [c / fm.fps for c in segment_matrix(fm, params).cuts]
-        res = match_cuts(cuts, item_truth(fm.info, labels[item], 120.0, None), 0.5)
-        spans = item_spans(fm.info, labels[item], 120.0, None)
-        acc = detected_accuracy(cuts, spans)
-        length = sum(e - s for s, e in spans)
-        a, q, m = a + res.correct, q + res.detected, m + res.manual
-        acc_num, acc_den = acc_num + acc * length, acc_den + length
-        per[item] = f"{res.correct}/{res.detected}/{res.manual}"
+    clips = {i: labelled_clip(d[kind], labels[i], 120.0, None) for i, d in feats.items()}
+    res = score_setting(clips, params, 0.5)
     return {
-        "A": a, "Q": q, "M": m, "precision": a / q if q else 0.0, "recall": a / m if m else 1.0,
-        "frame_accuracy": acc_num / acc_den if acc_den else 0.0, "per_item": per,
+        "A": res.A, "Q": res.Q, "M": res.M, "precision": res.precision, "recall": res.recall,
+        "frame_accuracy": res.frame_accuracy,
+        "per_item": {i: f"{m.correct}/{m.detected}/{m.manual}" for i, (m, _) in res.items.items()},
     }  # fmt: skip
 
 

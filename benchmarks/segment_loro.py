@@ -65,19 +65,16 @@ def features(items: dict[str, Path], work: Path) -> dict[str, Path]:
 def score(folder: Path, kind: str, params, labels) -> dict:
     """Cuts of one clip and, when labelled, A / Q / M and the frame accuracy."""
     from stages.feature_matrix import load_feature_matrix
-    from stages.labels import detected_accuracy, item_spans, item_truth, match_cuts
     from stages.segment.run import segment_matrix
+    from stages.segment.sweep import labelled_clip, score_setting
 
     fm = load_feature_matrix(folder, kind)
-    seg = segment_matrix(fm, params)
-    cuts = [c / fm.fps for c in seg.cuts]
-    res = {"cuts_s": [round(c, 3) for c in cuts], "seconds": seg.n_frames / fm.fps}
     item = folder.name
-    if item in labels:
-        m = match_cuts(cuts, item_truth(fm.info, labels[item], 120.0, None), TOLERANCE_S)
-        acc = detected_accuracy(cuts, item_spans(fm.info, labels[item], 120.0, None))
-        res.update(A=m.correct, Q=m.detected, M=m.manual, accuracy=acc)
-    return res
+    if item not in labels:
+        cuts = [c / fm.fps for c in segment_matrix(fm, params).cuts]
+        return {"cuts_s": [round(c, 3) for c in cuts], "seconds": len(fm.data) / fm.fps}
+    res = score_setting({item: labelled_clip(fm, labels[item], 120.0, None)}, params, TOLERANCE_S)
+    return {"A": res.A, "Q": res.Q, "M": res.M, "accuracy": res.frame_accuracy}
 
 
 def f1(rows: list[dict]) -> float:

@@ -14,7 +14,7 @@ from stages.feature_matrix import FeatureMatrix
 from stages.labels import match_cuts, read_labels, source_frame_of_first, true_cuts_s
 from stages.segment.barbic import PeakTracker, merge_cuts, segment_both, segment_ppca
 from stages.segment.params import SegmentParams
-from stages.segment.ppca import RunningStats, ppca_parts, ppca_precision, window_mahalanobis
+from stages.segment.ppca import RunningStats, ppca_precision, window_mahalanobis
 from stages.segment.run import segment_matrix, segments_table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -135,8 +135,8 @@ def test_seed_frame_counts_override_the_seconds():
     assert p.frames(30.0) == {"T": 75, "k": 75, "l": 2}  # 2.5 s, 2.5 s, 1/12 s at 30 fps
 
 
-def test_chi2_threshold_follows_the_discarded_dimensions():
-    """R = chi2.ppf(q, nu) / nu: a tighter distribution (more dims) gives a lower ratio."""
+def test_chi2_threshold_follows_the_dimension():
+    """R = chi2.ppf(q, D) / D: a tighter distribution (more dims) gives a lower ratio."""
     from scipy.stats import chi2
 
     from stages.segment.barbic import chi2_ratio
@@ -144,14 +144,13 @@ def test_chi2_threshold_follows_the_discarded_dimensions():
     assert chi2_ratio(0.9999, 49) == pytest.approx(chi2.ppf(0.9999, 49) / 49)
     assert chi2_ratio(0.9999, 200) < chi2_ratio(0.9999, 49) < chi2_ratio(0.9999, 10)
     assert chi2_ratio(0.999, 49) < chi2_ratio(0.9999, 49)
-    # the residual H of frames the model describes sits at its mean, nu: ratio ~ 1
+    # H of frames the PPCA model describes sits at the mean of chi2(D), D: ratio ~ 1
     rng = np.random.default_rng(2)
     x = rng.normal(size=(20000, 12)) * np.r_[10.0, 8.0, 6.0, np.ones(9)]
     stats = RunningStats(12)
     stats.add(x)
-    _, residual, s = ppca_parts(stats.covariance(), 0.5)
-    h = window_mahalanobis(stats, stats.mean(), residual)
-    assert h / (12 - s) == pytest.approx(1.0, abs=0.02)
+    prec, _ = ppca_precision(stats.covariance(), 0.5)
+    assert window_mahalanobis(stats, stats.mean(), prec) / 12 == pytest.approx(1.0, abs=0.02)
 
 
 def test_frame_accuracy_matches_segments_one_to_one():
@@ -275,8 +274,9 @@ def test_sweep_writes_the_seed_table3(cmu_features, tmp_path: Path):
     SegmentSweepStage().run(Inputs(item="sweep", paths=cmu_features), p, tmp_path)
     rows = (tmp_path / "sweep.csv").read_text().splitlines()
     head = "features,direction,threshold,R,tau,T,k,l,A,Q,M,precision,recall"
-    assert rows[0] == head + ",worst_precision,worst_recall"
-    assert rows[1] == "spatiotemporal,both,ratio,2,0.9,240,120,10,10,10,10" + ",1.0000" * 4
+    assert rows[0] == head + ",worst_precision,worst_recall,frame_accuracy"
+    assert rows[1].startswith("spatiotemporal,both,ratio,2,0.9,240,120,10,10,10,10" + ",1.0000" * 4)
+    assert float(rows[1].rsplit(",", 1)[1]) > 0.95
 
 
 def test_segment_stage_rejects_a_folder_without_features(tmp_path: Path):

@@ -14,16 +14,19 @@ valley) and fallen back after the peak, both by the threshold:
     * ``mode="ratio"`` (scale-free): H_peak / H_valley >= R and H_peak / H_now >= R.
       Multiplying every feature (or H) by a constant leaves the ratios unchanged, so one R
       serves any units and any feature set.
-    * ``mode="chi2"`` (scale-free, the default): H is the *residual* distance, off the
-      PPCA subspace over the noise variance, which for frames of the modelled behaviour is
-      chi-square with nu = D - s degrees of freedom (s kept components). The ratio test
-      above is used with R = chi2.ppf(q, nu) / nu: the window's mean residual must rise
-      from the valley (and fall after the peak) by as much as the q-quantile of one
-      model frame exceeds its mean. One frame, not a mean of T: mocap frames 1/120 s apart
-      are so correlated that a window carries about one frame's worth of independent
-      evidence, and the single-frame quantile is the conservative end of that. R follows
-      the dimension of the features and of the model (more discarded dimensions: a
-      tighter distribution, a lower R); ``threshold`` is the quantile q.
+    * ``mode="chi2"`` (scale-free, the default): for frames of the modelled behaviour the
+      squared Mahalanobis distance under the PPCA model is chi-square distributed: its
+      principal part with s degrees of freedom, its residual part (off the subspace, over
+      the noise variance) with D - s, the whole with D. The ratio test above is used with
+      R = chi2.ppf(q, D) / D: the window's mean distance must rise from the valley (and
+      fall after the peak) by as much as the q-quantile of one model frame exceeds its
+      mean. One frame, not a mean of T: mocap frames 1/120 s apart are so correlated
+      that a window carries about one frame's worth of independent evidence, and the
+      single-frame quantile is the conservative end of that. The whole distance, not the
+      residual alone: a new behaviour can move along the model's own principal axes (a
+      walk speeding up into a jog), which the residual does not see. R follows the
+      dimension of the features (more dimensions: a tighter distribution, a lower R);
+      ``threshold`` is the quantile q.
 The fall is tested against the valley *before* a new low replaces it: a drop straight
 below the old valley is the clearest fall there is.
 
@@ -41,7 +44,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from stages.segment.ppca import RunningStats, ppca_parts, window_mahalanobis
+from stages.segment.ppca import RunningStats, ppca_precision, window_mahalanobis
 
 MODES = ("chi2", "ratio", "absolute")
 
@@ -101,15 +104,12 @@ def segment_ppca(
         model.add(x[s : s + k0])
         k = s + k0
         win.add(x[k : min(k + window, n)])
-        tracker = PeakTracker(threshold, "absolute" if mode == "absolute" else "ratio")
+        r = chi2_ratio(threshold, d) if mode == "chi2" else threshold
+        tracker = PeakTracker(r, "absolute" if mode == "absolute" else "ratio")
         cut = -1
         while True:
-            principal, residual, dim = ppca_parts(model.covariance(), tau)
-            if mode == "chi2":
-                h = window_mahalanobis(win, model.mean(), residual)
-                tracker.r = chi2_ratio(threshold, d - dim)
-            else:
-                h = window_mahalanobis(win, model.mean(), principal + residual)
+            prec, dim = ppca_precision(model.covariance(), tau)
+            h = window_mahalanobis(win, model.mean(), prec)
             ks.append(k)
             hs.append(h)
             starts.append(s)

@@ -15,11 +15,11 @@ how the seed's own settings (T 300, k = T, l 10) are reproduced.
 
     tau = 0.9        PPCA keeps the fewest components holding 90 % of the variance.
     threshold        "chi2" (default, scale-free; stages.segment.barbic): a peak of the
-                     residual Mahalanobis distance must rise and fall by the ratio
-                     chi2.ppf(quantile, nu) / nu, nu = the discarded dimensions, so the
+                     PPCA Mahalanobis distance must rise and fall by the ratio
+                     chi2.ppf(quantile, D) / D, D = the feature columns used, so the
                      threshold follows the model rather than the data's units; "ratio":
-                     a fixed factor R_ratio on the full distance; "absolute": the seed's
-                     difference R (60000 on its unscaled features).
+                     a fixed factor R_ratio; "absolute": the seed's difference R (60000
+                     on its unscaled features).
     quantile = 0.9999 of chi2; chosen on 86_01 + 13_30 (docs/segmentation.md, leave-one-
                      recording-out: benchmarks/segment_loro.py).
     direction        "both" (default): the online detector runs forward and on the

@@ -23,30 +23,19 @@ import numpy as np
 
 def ppca_precision(cov: np.ndarray, tau: float) -> tuple[np.ndarray, int]:
     """C^-1 of the PPCA model of a covariance matrix, and the number of kept components."""
-    principal, residual, s = ppca_parts(cov, tau)
-    return principal + residual, s
-
-
-def ppca_parts(cov: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray, int]:
-    """C^-1 split into its principal-subspace and its residual (discarded) part, and s.
-
-    ``(x - m)^T residual (x - m)`` is the squared distance off the principal subspace over
-    the noise variance: for frames the model describes it is chi-square distributed with
-    D - s degrees of freedom (isotropic Gaussian noise in the discarded dimensions).
-    """
     lam, vec = np.linalg.eigh(cov)
     lam, vec = np.maximum(lam[::-1], 0.0), vec[:, ::-1]
     total = lam.sum()
     d = len(lam)
     if total <= 0:
-        return np.zeros((d, d)), np.eye(d) / 1e-12, 0
+        return np.eye(d) / 1e-12, 0
     energy = np.cumsum(lam) / total
     s = int(min(np.searchsorted(energy, tau, side="right") + 1, d - 1))
     sigma2 = max(float(lam[s:].mean()), total * 1e-9)
     vs = vec[:, :s]
-    principal = vs @ np.diag(1.0 / np.maximum(lam[:s], sigma2)) @ vs.T
-    residual = (np.eye(d) - vs @ vs.T) / sigma2
-    return principal, residual, s
+    prec = vs @ np.diag(1.0 / np.maximum(lam[:s], sigma2)) @ vs.T
+    prec += (np.eye(d) - vs @ vs.T) / sigma2
+    return prec, s
 
 
 class RunningStats:

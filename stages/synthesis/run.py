@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import warnings
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -73,52 +74,16 @@ def synthesize(inputs: Inputs, params, out_dir: Path) -> None:
         "n_candidate_transitions": int(len(minima)), "rescaled_to_common_skeleton": rescaled,
     }  # fmt: skip
     if params.mode == "random":
-        edges = graph.edges(threshold)
-        kept, kept_edges = largest_strong_component(nodes, edges)
-        rough = False
-        while not kept:
-            # fallbacks, recorded: first blend through rough windows too, then (adaptive
-            # threshold only) the next quantile half-way to all local minima
-            if not rough:
-                rough = True
-                notes.append("no cycle through calm windows; windows with impacts allowed")
-            elif quantile is not None and quantile < 1.0 and len(minima):
-                quantile = min(1.0, quantile + max((1.0 - quantile) / 2, 0.05))
-                threshold = float(np.quantile(minima, quantile))
-                notes.append(f"no cycle at the threshold quantile; raised to {quantile:g}")
-            else:
-                break
-            edges = graph.edges(threshold, allow_rough=rough)
-            kept, kept_edges = largest_strong_component(nodes, edges)
-        # adaptive threshold: raise it (up to join_quantile) while clips of the walk's
-        # skeleton are still outside the component, so every clip given is used
-        while kept and quantile is not None and quantile < params.join_quantile:
-            key = topology_key(motions[kept[0].item])
-            joined = {n.item for n in kept}
-            if all(i in joined for i in items if topology_key(motions[i]) == key):
-                break
-            quantile = min(params.join_quantile, quantile + max((1.0 - quantile) / 2, 0.05))
-            threshold = float(np.quantile(minima, quantile))
-            notes.append(f"threshold quantile raised to {quantile:g} to join more clips")
-            edges = graph.edges(threshold, allow_rough=rough)
-            kept, kept_edges = largest_strong_component(nodes, edges)
-        info["rough_windows_allowed"] = rough
-        if not kept:
-            raise StageError(_no_cycle_message(motions, graph, nodes, threshold, minima))
+        g = walk_graph(graph, motions, minima, threshold, quantile, params.join_quantile, notes)
+        kept = g.nodes
         info.update(
-            threshold=threshold, threshold_quantile=quantile, n_edges=len(edges),
-            n_nodes_kept=len(kept), n_edges_kept=len(kept_edges),
+            threshold=g.threshold, threshold_quantile=g.quantile, n_edges=g.n_edges,
+            n_nodes_kept=len(kept), n_edges_kept=len(g.edges),
+            rough_windows_allowed=g.rough, clips_not_joined=g.left_out,
         )  # fmt: skip
-        joined = {n.item for n in kept}
-        left_out = [i for i in items if i not in joined]
-        if left_out:
-            info["clips_not_joined"] = left_out
-            notes.append(
-                f"clips not joined to the graph: {', '.join(left_out)}"
-                f" ({_why_apart(motions, left_out, sorted(joined))})"
-            )
+        threshold = g.threshold
         n_out = int(round(params.seconds * motions[kept[0].item].fps))
-        visits = random_walk(kept, kept_edges, n_out, w, params.seed)
+        visits = random_walk(kept, g.edges, n_out, w, params.seed)
     else:
         entries = [resolve_entry(e, nodes, items) for e in params.sequence]
         visits = sequence_plan(graph, entries)
@@ -179,6 +144,69 @@ def synthesize(inputs: Inputs, params, out_dir: Path) -> None:
         warnings.warn(msg, stacklevel=2)
 
 
+class WalkGraph(NamedTuple):
+    """The component a random walk runs on, and how the threshold was reached."""
+
+    nodes: list
+    edges: list
+    n_edges: int  # before pruning
+    threshold: float
+    quantile: float | None  # None: absolute threshold
+    rough: bool  # blends through windows with impacts were needed
+    left_out: list[str]  # clips outside the component
+
+
+def walk_graph(
+    graph: MotionGraph, motions: dict[str, Motion], minima: np.ndarray, threshold: float,
+    quantile: float | None, join_quantile: float, notes: list[str],
+) -> WalkGraph:  # fmt: skip
+    """Prune the graph to its largest strongly connected component at the threshold.
+
+    Fallbacks, each recorded in ``notes``: with no cycle, first allow blends through rough
+    windows, then (adaptive threshold only) raise the quantile half-way to 1 at a time; and
+    while clips of the component's skeleton stay outside it, raise the quantile up to
+    ``join_quantile``, so every clip given is used when it can be.
+    """
+    items = list(motions)
+    rough = False
+
+    def prune() -> tuple[list, list, int]:
+        edges = graph.edges(threshold, allow_rough=rough)
+        return (*largest_strong_component(graph.nodes, edges), len(edges))
+
+    def raise_quantile(cap: float, why: str) -> None:
+        nonlocal quantile, threshold
+        quantile = min(cap, quantile + max((1.0 - quantile) / 2, 0.05))
+        threshold = float(np.quantile(minima, quantile))
+        notes.append(f"threshold quantile raised to {quantile:g} {why}")
+
+    kept, kept_edges, n_edges = prune()
+    while not kept:
+        if not rough:
+            rough = True
+            notes.append("no cycle through calm windows; windows with impacts allowed")
+        elif quantile is not None and quantile < 1.0 and len(minima):
+            raise_quantile(1.0, "to find a cycle")
+        else:
+            raise StageError(_no_cycle_message(motions, minima, threshold))
+        kept, kept_edges, n_edges = prune()
+    while quantile is not None and quantile < join_quantile:
+        key = topology_key(motions[kept[0].item])
+        joined = {n.item for n in kept}
+        if all(i in joined for i in items if topology_key(motions[i]) == key):
+            break
+        raise_quantile(join_quantile, "to join more clips")
+        kept, kept_edges, n_edges = prune()
+    joined = {n.item for n in kept}
+    left_out = [i for i in items if i not in joined]
+    if left_out:
+        notes.append(
+            f"clips not joined to the graph: {', '.join(left_out)}"
+            f" ({_why_apart(motions, left_out, sorted(joined))})"
+        )
+    return WalkGraph(kept, kept_edges, n_edges, threshold, quantile, rough, left_out)
+
+
 def _why_apart(motions: dict[str, Motion], apart: list[str], joined: list[str]) -> str:
     """Why clips are outside the graph: another skeleton, or no cheap enough transition."""
     keys = {topology_key(motions[i]) for i in joined}
@@ -191,10 +219,7 @@ def _why_apart(motions: dict[str, Motion], apart: list[str], joined: list[str]) 
     return "no transition into and out of them at the threshold"
 
 
-def _no_cycle_message(
-    motions: dict[str, Motion], graph: MotionGraph, nodes: list, threshold: float,
-    minima: np.ndarray,
-) -> str:  # fmt: skip
+def _no_cycle_message(motions: dict[str, Motion], minima: np.ndarray, threshold: float) -> str:
     """The error when no cycle exists: which clips could not be joined and why."""
     items = list(motions)
     groups: dict[tuple, list[str]] = {}

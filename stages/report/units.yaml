@@ -45,6 +45,12 @@ keys:
   n_nodes_kept: count
   n_edges: count
   n_edges_kept: count
+  n_candidate_transitions: count
+  threshold_quantile: (quantile)
+  join_quantile: (quantile)
+  quantile: (quantile)
+  rough_windows_allowed: ""
+  frame_accuracy: ""
   points: points
   foot_lift_ratio: × human
   foot_height_corr: (Pearson r)

@@ -23,13 +23,18 @@ from stages.retarget.solver.constraints import violated, violations
 from stages.retarget.solver.problem import CONVERGED, objective
 
 #: Default cost weights; ``keypoint_scale`` multiplies ``position`` per keypoint.
+#: Accelerations 2e-5 (was 2e-4): that smoothing weight priced a 100 rad/s^2 joint
+#: acceleration like a 10 cm hand error and cut the amplitude of every fast limb motion
+#: (docs/retargeting.md, "Fidelity to the human"; chosen by leave-one-out over the shipped
+#: clips and both robots). The rest pull stays: without it the joints the keypoints do not
+#: determine (wrists) wander.
 DEFAULT_WEIGHTS: dict[str, float] = {
     "position": 100.0,
     "rotation": 2.0,
     "rest": 0.05,
     "base_rotation": 0.01,
-    "acceleration": 2e-4,
-    "base_acceleration": 2e-4,
+    "acceleration": 2e-5,
+    "base_acceleration": 2e-5,
 }
 KEYPOINT_SCALE: dict[str, float] = {
     "pelvis": 2.0, "chest": 1.0, "head": 0.3,

@@ -11,7 +11,7 @@ from runner.report import CSS, ReportContext, Section, write_atomic
 from stages.report.clip_page import CLIPS_DIR, clip_href, item_stages, safe_name, write_clip_page
 from stages.report.config import report_config
 from stages.report.fmt import esc, unit_of
-from stages.report.matrix import Matrix, build_matrix
+from stages.report.matrix import RANK, Matrix, build_matrix
 from stages.report.matrix_html import counts_html, legend_html, matrix_html
 from stages.report.player_html import clip_tracks, human_dir, player_html
 from stages.report.summaries import segmentation_html, synthesis_html
@@ -20,6 +20,7 @@ HERE = Path(__file__).resolve().parent
 SHIPPED_VENDOR = ("player-vendor.min.js", "uPlot.iife.min.js", "uPlot.min.css", "LICENSE.three",
                   "LICENSE.uplot", "LICENSE.urdf-loader", "README.md")  # fmt: skip
 ASSETS = "assets"
+MAX_ROWS = 200  # clips in the matrix and with a page; a bigger batch shows its worst ones
 
 
 def build_sections(ctx: ReportContext) -> list[Section]:
@@ -28,11 +29,12 @@ def build_sections(ctx: ReportContext) -> list[Section]:
     _copy_static(assets)
     write_atomic(assets / "page.css", CSS)
     m = build_matrix(ctx, config)
+    shown = shown_rows(m)
     out: list[Section] = []
     if m.rows:
         robot_js: dict[str, Path] = {}
         pages = []
-        for item in m.rows:
+        for item in shown:
             try:
                 player = _player(ctx, m, item, config.trajectory_stages, assets, robot_js)
             except (OSError, ValueError, KeyError, StageError) as exc:  # the page without a player
@@ -47,8 +49,8 @@ def build_sections(ctx: ReportContext) -> list[Section]:
         covered = tuple(s for s in ctx.stages if rows & set(ctx.items(s)))
         body = (
             f"<link rel='stylesheet' href='{ASSETS}/report.css'>"
-            f"<h2>Which clip can which robot perform?</h2>{counts_html(m)}"
-            f"<div class='two'><div>{matrix_html(m, href)}</div>"
+            f"<h2>Which clip can which robot perform?</h2>{counts_html(m, len(shown))}"
+            f"<div class='two'><div>{matrix_html(m, shown, href)}</div>"
             f"{legend_html(config.verdicts, unit_of)}</div>"
         )
         out.append(Section("verdicts", body, "verdicts", covered))
@@ -61,6 +63,19 @@ def build_sections(ctx: ReportContext) -> list[Section]:
     if syn:
         out.append(Section("synthesis", syn, "synthesis", tuple(syn_stages)))
     return out
+
+
+def shown_rows(m: Matrix) -> list[str]:
+    """Every clip, or for a big batch the ``MAX_ROWS`` worst (failed first), in id order."""
+    if len(m.rows) <= MAX_ROWS:
+        return m.rows
+
+    def badness(item: str) -> int:
+        found = [RANK[c.status] for c in (m.cell(item, col) for col in m.columns) if c.status]
+        return max(found, default=-2)
+
+    keep = set(sorted(m.rows, key=lambda i: -badness(i))[:MAX_ROWS])
+    return [i for i in m.rows if i in keep]
 
 
 def _player(

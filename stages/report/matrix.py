@@ -15,7 +15,7 @@ from typing import Any
 from runner.report import ReportContext, StageInfo
 from stages.report.config import TRAJECTORY, ReportConfig, Status, Verdict
 
-RANK: dict[str, int] = {"good": 0, "info": 0, "warn": 1, "bad": 2, "failed": 3}
+RANK: dict[str, int] = {"info": -1, "good": 0, "warn": 1, "bad": 2, "failed": 3}
 
 
 @dataclass(frozen=True)
@@ -43,6 +43,7 @@ class Cell:
     trajectory_stage: str | None  # None: no trajectory stage has this item
     metrics: list[Metric] = field(default_factory=list)
     failures: list[tuple[str, str]] = field(default_factory=list)  # (stage, one-line error)
+    stage_groups: dict[str, set[str]] = field(default_factory=dict)  # the halves a stage feeds
 
     @property
     def empty(self) -> bool:
@@ -50,9 +51,7 @@ class Cell:
 
     def group_status(self, group: str) -> str | None:
         """Worst status of a group's metrics, ``failed`` when a stage of it failed, None if none."""
-        if self.failures and any(
-            _group_of_stage(self, s) in (group, None) for s, _ in self.failures
-        ):
+        if any(group in self.stage_groups.get(s, ()) for s, _ in self.failures):
             return "failed"
         found = [m.status for m in self.metrics if m.verdict.group == group]
         return max(found, key=RANK.__getitem__) if found else None
@@ -62,11 +61,6 @@ class Cell:
         groups = [self.group_status(g) for g in ("kinematic", "physical")]
         found = [s for s in groups if s is not None]
         return max(found, key=RANK.__getitem__) if found else None
-
-
-def _group_of_stage(cell: Cell, stage: str) -> str | None:
-    """Which half of the cell a failed stage belongs to; None when it feeds both (trajectory)."""
-    return None if stage in cell.column.trajectory_stages else "physical"
 
 
 @dataclass
@@ -197,6 +191,10 @@ def _cell(
     stages_of_cell = [cell.trajectory_stage] + [
         s for _, s in pairs if s not in col.trajectory_stages
     ]
+    cell.stage_groups = {cell.trajectory_stage: {"kinematic", "physical"}}  # it feeds both
+    for verdict, s in pairs:
+        if s not in col.trajectory_stages:
+            cell.stage_groups.setdefault(s, set()).add(verdict.group)
     for s in dict.fromkeys(stages_of_cell):
         status = ctx.status(s, item)
         # a skipped task stands for a failure upstream: shown once, at the trajectory stage

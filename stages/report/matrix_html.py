@@ -20,26 +20,27 @@ STATUS_WORD = {
 }
 
 
-def matrix_html(m: Matrix, clip_href) -> str:
-    """The matrix table; ``clip_href(item, column)`` is the link of a cell."""
-    if not m.columns or not m.rows:
+def matrix_html(m: Matrix, rows: list[str], clip_href) -> str:
+    """The matrix table of ``rows``; ``clip_href(item, column)`` is the link of a cell."""
+    if not m.columns or not rows:
         return "<p>No robot trajectories in this pipeline's outputs yet.</p>"
     head = "".join(f"<th scope='col'>{esc(c.label)}</th>" for c in m.columns)
     body = []
-    for item in m.rows:
+    for item in rows:
         tds = "".join(_cell(m.cell(item, c), clip_href(item, c)) for c in m.columns)
         link = clip_href(item, None)
         body.append(f"<tr><td class='clip'><a href='{esc(link)}'>{esc(item)}</a></td>{tds}</tr>")
     return f"<table class='matrix'><tr><th></th>{head}</tr>{''.join(body)}</table>"
 
 
-def counts_html(m: Matrix) -> str:
+def counts_html(m: Matrix, shown: int) -> str:
     c = Counter(cell.status or "none" for cell in m.cells.values() if not cell.empty)
     names = {k: v for k, v in STATUS_WORD.items() if k != "none"}
     spans = "".join(f"<span class='s-{k}'>{c[k]} {names[k]}</span>" for k in names if c[k])
     return (
         f"<p class='counts'>{_n(len(m.rows), 'clip')} × {_n(len(m.columns), 'robot')}: {spans}"
-        " — hover a cell for its numbers, click it for the clip's page and 3D player.</p>"
+        + (f" (the {shown} worst shown)" if shown < len(m.rows) else "")
+        + " — hover a cell for its numbers, click it for the clip's page and 3D player.</p>"
     )
 
 

@@ -108,3 +108,36 @@ def test_verdict_status_at_the_thresholds() -> None:
     assert (flag.status(True), flag.status(False), flag.status(None)) == ("bad", "good", "info")
     info = Verdict(group="physical", label="t", stage="s", key="t_s")
     assert info.status(3.0) == "info"
+
+
+def test_a_failed_physical_stage_leaves_the_kinematic_half(tmp_path: Path) -> None:
+    out = tmp_path / "outputs"
+    stages = {
+        "rt": _stage("rt", "retarget", ("ingest",), robot="alpha"),
+        "dyn": _stage("dyn", "dynamics", ("rt",)),
+        "free": _stage("free", "validate", ("rt",), mode="free"),
+    }
+    _write(out, "rt", "walk", {"keypoint_err_mean_m": 0.01})
+    _write(out, "free", "walk", {"fall_time_s": None})  # only a metric that is not judged
+    tasks = [{"stage": "dyn", "item": "walk", "status": "failed", "error": "QP infeasible"}]
+    m = build_matrix(ReportContext(out, out / "report", "p.yaml", stages, tasks), report_config())
+    cell = m.cell("walk", m.columns[0])
+    assert cell.group_status("kinematic") == "good"
+    assert cell.group_status("physical") == "failed"
+    _write(out, "dyn", "walk", {"residual_force_mean_bw": 0.01})
+    m = build_matrix(ReportContext(out, out / "report", "p.yaml", stages, []), report_config())
+    assert (
+        m.cell("walk", m.columns[0]).group_status("physical") == "good"
+    )  # good beats "not judged"
+
+
+def test_a_big_batch_shows_its_worst_clips(tmp_path: Path, monkeypatch) -> None:
+    from stages.report import build
+
+    out = tmp_path / "outputs"
+    stages = {"rt": _stage("rt", "retarget", ("ingest",), robot="alpha")}
+    for i, err in enumerate([0.01, 0.1, 0.02, 0.05, 0.0]):
+        _write(out, "rt", f"c{i}", {"keypoint_err_mean_m": err})
+    m = build_matrix(ReportContext(out, out / "report", "p.yaml", stages, []), report_config())
+    monkeypatch.setattr(build, "MAX_ROWS", 2)
+    assert build.shown_rows(m) == ["c1", "c3"]  # bad (0.1 m) and borderline (0.05 m), in id order

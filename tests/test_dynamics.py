@@ -188,3 +188,19 @@ def test_support_polygon_geometry():
     np.testing.assert_allclose(closest_point_in_polygon(np.array([2.0, 0.5]), square), [1.0, 0.5])
     np.testing.assert_allclose(closest_point_in_polygon(np.array([-1.0, -1.0]), square), [0.0, 0.0])
     np.testing.assert_allclose(closest_point_in_polygon(np.array([0.3, 0.6]), square), [0.3, 0.6])
+
+
+def test_zmp_analytic_static_and_accelerating(robot):
+    """Standing still, the ZMP is the COM's ground projection; the rigid rest pose at a
+    known horizontal acceleration a (no rotation) moves it by -z_com a / g along x."""
+    still = standing_trajectory(robot, 1.0, fps=50)
+    dyn = inverse_dynamics(robot, still.qpos, still.fps)
+    np.testing.assert_allclose(dyn.zmp_m, dyn.com_m[:, :2], atol=1e-9)
+    a = 0.5
+    moving = accelerating(robot, a, 0.0)
+    dyn = inverse_dynamics(
+        robot, moving.qpos, moving.fps, schedule=(moving.contacts, moving.foot_names)
+    )
+    expected = dyn.com_m[:, 0] - dyn.com_m[:, 2] * a / GRAVITY_M_S2
+    np.testing.assert_allclose(dyn.zmp_m[:, 0], expected, atol=1e-6)
+    np.testing.assert_allclose(dyn.zmp_m[:, 1], dyn.com_m[:, 1], atol=1e-6)

@@ -283,6 +283,21 @@ def test_stage_writes_contract_outputs(motions: dict[str, Motion], tmp_path: Pat
     assert (out / "trajectory.csv").read_text().count("\n") == 31 and (
         out / "joints.png"
     ).stat().st_size > 1000
+    # The stance schedule: heel and toe of each robot foot, the human's contacts.
+    assert traj.foot_names == ("left_heel", "left_toe", "right_heel", "right_toe")
+    assert traj.contacts.shape == (30, 4) and traj.contacts.any()
+    # Its dynamics metrics are the dynamics stage's on the written trajectory.
+    from stages.dynamics.stage import DynamicsStage
+
+    dyn_out = tmp_path / "dyn"
+    dyn_out.mkdir()
+    DynamicsStage().run(
+        Inputs(item="g", paths={"g": out}, root=ROOT), DynamicsStage.Params(plots=False), dyn_out
+    )
+    dyn = json.loads((dyn_out / "metrics.json").read_text())
+    assert dyn["contacts_source"] == "trajectory"
+    for key in ("zmp_outside_pct", "residual_force_mean_bw"):
+        assert metrics[key] == pytest.approx(dyn[key], rel=1e-6, abs=1e-9)  # json rounding
 
 
 def test_stage_rejects_non_motion_input(tmp_path: Path) -> None:

@@ -5,7 +5,8 @@ toe alone carries the body at toe-off, the ankle alone at heel strike. "Near the
 relative to the clip: each joint's floor level is a low percentile of its own height over
 the clip (the ankle sits ~8 cm above the ground, the toe ~3 cm, and mocap floors are not
 at z = 0), so no absolute height is assumed. Used by the features stage (support state,
-gait cycles) and by synthesis (foot locking).
+gait cycles), by synthesis (foot locking) and by the retarget (its stance schedule, heel
+and toe separately: ``stages/retarget/contacts.py``).
 """
 
 from __future__ import annotations
@@ -38,16 +39,30 @@ def clean_runs(mask: np.ndarray, n: int) -> np.ndarray:
     return m[n:-n]
 
 
+def point_contact(x: np.ndarray, fps: float, p: ContactParams) -> np.ndarray:
+    """Boolean (T,) of one joint ((T, 3) positions, m) near its floor level and slow;
+    runs are not cleaned."""
+    floor = np.percentile(x[:, 2], p.floor_percentile)
+    if len(x) > 1:
+        speed = np.linalg.norm(np.gradient(x[:, :2], 1.0 / fps, axis=0), axis=1)
+    else:
+        speed = np.zeros(len(x))
+    return (x[:, 2] < floor + p.contact_height_m) & (speed < p.contact_speed_mps)
+
+
+def min_run_frames(fps: float, p: ContactParams) -> int:
+    """Shortest contact / gap kept, frames."""
+    return int(round(p.min_contact_s * fps))
+
+
 def foot_contacts(body: Body, fps: float, p: ContactParams) -> dict[str, np.ndarray]:
     """Boolean (T,) contact of each foot ("l", "r")."""
-    out = {}
-    for s in ("l", "r"):
-        on = np.zeros(len(body.forward), dtype=bool)
-        for joint in (f"{s}_ankle", f"{s}_toe"):
-            x = body.points[joint]
-            floor = np.percentile(x[:, 2], p.floor_percentile)
-            v = np.gradient(x[:, :2], 1.0 / fps, axis=0)
-            speed = np.linalg.norm(v, axis=1)
-            on |= (x[:, 2] < floor + p.contact_height_m) & (speed < p.contact_speed_mps)
-        out[s] = clean_runs(on, int(round(p.min_contact_s * fps)))
-    return out
+    n = min_run_frames(fps, p)
+    return {
+        s: clean_runs(
+            point_contact(body.points[f"{s}_ankle"], fps, p)
+            | point_contact(body.points[f"{s}_toe"], fps, p),
+            n,
+        )
+        for s in ("l", "r")
+    }

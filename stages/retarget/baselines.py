@@ -63,21 +63,24 @@ def start_joints(robot: Any) -> Any:
 
 def finish_item(
     out_dir: Path, m: Mapped, qpos: Any, fps: float, seconds: float, method: str, stage: str,
-    extra: dict[str, Any] | None = None,
+    mu: float, extra: dict[str, Any] | None = None,
 ) -> None:  # fmt: skip
     """Score ``qpos`` with the shared metrics and write the item's outputs."""
-    from stages.retarget.metrics import trajectory_metrics
+    from stages.retarget.contacts import stance_schedule
+    from stages.retarget.metrics import dynamics_summary, trajectory_metrics
     from stages.retarget.write import write_item
 
     metrics = trajectory_metrics(
         m.robot, qpos, fps, m.targets.positions_m, m.contact, m.targets.human_m
     )
+    schedule = stance_schedule(m.robot, m.targets.human_feet_m, fps)
+    metrics.update(dynamics_summary(m.robot, qpos, fps, schedule, mu))
     metrics.update(method=method, robot=m.robot.name, solve_seconds=seconds,
                    fps_solved=qpos.shape[0] / max(seconds, 1e-9),
                    profile=m.targets.mapping.profile, **(extra or {}))  # fmt: skip
     provenance = {"stage": stage, "source": m.motion.provenance,
                   "profile": m.targets.mapping.profile}  # fmt: skip
-    write_item(out_dir, m.robot, qpos, fps, metrics, provenance, m.layout)
+    write_item(out_dir, m.robot, qpos, fps, metrics, provenance, m.layout, schedule)
 
 
 def _check(params: Any, root: Path) -> list[ParamProblem]:
@@ -102,13 +105,14 @@ class MinkParams(Params):
     skeleton: dict[str, str] | None = None
     mapping: dict[str, Any] = {}
     csv_layout: CsvLayout = "auto"  # see RetargetParams
+    mu: float = Field(0.8, gt=0)  # floor friction of the dynamics metrics (see RetargetParams)
 
 
 class RetargetMinkStage(Stage):
     """Per-frame differential IK with mink (GMR / loong_retarget formulation)."""
 
     name = "retarget_mink"
-    version = "2"
+    version = "3"
     Params = MinkParams
     outputs = OUTPUTS
     libraries = ("numpy", "mink", "mujoco", "casadi", "pin")
@@ -135,7 +139,7 @@ class RetargetMinkStage(Stage):
         )
         # mapping + IK loop (the MuJoCo model build is excluded)
         finish_item(out_dir, m, res.qpos, params.fps, m.seconds + res.seconds, "mink",
-                    "retarget_mink")  # fmt: skip
+                    "retarget_mink", params.mu)  # fmt: skip
 
 
 class CcdParams(Params):
@@ -152,13 +156,14 @@ class CcdParams(Params):
     skeleton: dict[str, str] | None = None
     mapping: dict[str, Any] = {}
     csv_layout: CsvLayout = "auto"  # see RetargetParams
+    mu: float = Field(0.8, gt=0)  # floor friction of the dynamics metrics (see RetargetParams)
 
 
 class RetargetCcdStage(Stage):
     """Per-frame cyclic coordinate descent IK per limb chain (the seed's Blender baseline)."""
 
     name = "retarget_ccd"
-    version = "1"
+    version = "2"
     Params = CcdParams
     outputs = OUTPUTS
     libraries = ("numpy", "pin", "mujoco", "casadi")
@@ -190,4 +195,4 @@ class RetargetCcdStage(Stage):
             "ccd_error_end_m": {k: float(v[-1]) for k, v in res.error_m.items()},
         }
         finish_item(out_dir, m, res.qpos, params.fps, m.seconds + res.seconds, "ccd",
-                    "retarget_ccd", extra)  # fmt: skip
+                    "retarget_ccd", params.mu, extra)  # fmt: skip

@@ -85,6 +85,28 @@ def motion_metrics(robot: Any, qpos: np.ndarray, fps: float) -> dict[str, float 
     }
 
 
+#: The ``dynamics`` stage's metrics every retarget output also reports (docs/metrics.md).
+DYNAMICS_KEYS: tuple[str, ...] = ("zmp_outside_pct", "residual_force_mean_bw")
+
+
+def dynamics_summary(
+    robot: Any,
+    qpos: np.ndarray,
+    fps: float,
+    schedule: tuple[np.ndarray, tuple[str, ...]],
+    mu: float,
+) -> dict[str, float]:
+    """``DYNAMICS_KEYS`` of ``qpos`` with its stance schedule, by the ``dynamics`` stage's
+    own code (``stages.robot.dynamics``), so both report the same numbers."""
+    from stages.robot.dynamics import dynamics_metrics, inverse_dynamics
+
+    if len(qpos) < 3:  # no accelerations: nothing to measure
+        return {k: float("nan") for k in DYNAMICS_KEYS}
+    dyn = inverse_dynamics(robot, qpos, fps, mu, schedule)
+    m = dynamics_metrics(dyn, robot.joint_names)
+    return {k: m[k] for k in DYNAMICS_KEYS}
+
+
 def trajectory_metrics(
     robot: Any,
     qpos: np.ndarray,

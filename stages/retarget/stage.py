@@ -35,6 +35,8 @@ class RetargetParams(Params):
     mapping: dict[str, Any] = {}  # {"alpha": {chain: x}, "beta_m": {keypoint: [x, y, z]}}
     # trajectory.csv layout; auto: openloong for qinglong, unitree_lafan for unitree_g1, else plain
     csv_layout: Literal["auto", "openloong", "unitree_lafan", "plain"] = "auto"
+    # floor friction coefficient of the dynamics metrics (the ``dynamics`` stage's ``mu``)
+    mu: float = Field(0.8, gt=0)
 
 
 def load_inputs(inputs: Inputs, robot_param: str) -> tuple[Any, Any]:
@@ -56,7 +58,7 @@ class RetargetStage(Stage):
     """Retarget human motion onto a robot by windowed whole-trajectory optimisation."""
 
     name = "retarget"
-    version = "5"
+    version = "6"
     Params = RetargetParams
     outputs = ("trajectory.npz", "trajectory.csv", "trajectory_info.csv", "metrics.json",
                "joints.png")  # fmt: skip
@@ -93,7 +95,8 @@ class RetargetStage(Stage):
         from runner.errors import StageError
         from stages.motion.skeleton import SkeletonError
         from stages.retarget.mapping import MappingParamError
-        from stages.retarget.metrics import trajectory_metrics
+        from stages.retarget.contacts import stance_schedule
+        from stages.retarget.metrics import dynamics_summary, trajectory_metrics
         from stages.retarget.solve import DEFAULT_WEIGHTS, retarget_nlp
         from stages.retarget.write import check_layout, write_item
 
@@ -126,6 +129,8 @@ class RetargetStage(Stage):
             contact_frames_pct=[float(100 * c) for c in res.contact.mean(axis=0)],
             profile=res.targets.mapping.profile,
         )
+        schedule = stance_schedule(robot, res.targets.human_feet_m, params.fps)
+        metrics.update(dynamics_summary(robot, res.qpos, params.fps, schedule, params.mu))
         mp = res.targets.mapping
         provenance = {
             "stage": "retarget",
@@ -137,7 +142,7 @@ class RetargetStage(Stage):
         }
         if not res.converged and not params.allow_unconverged:
             raise StageError(f"{inputs.path}: {unconverged_message(res)}")
-        write_item(out_dir, robot, res.qpos, params.fps, metrics, provenance, layout)
+        write_item(out_dir, robot, res.qpos, params.fps, metrics, provenance, layout, schedule)
 
 
 def convergence_metrics(res: Any, robot: Any) -> dict[str, Any]:

@@ -66,11 +66,13 @@ def write_item(
     metrics: dict[str, Any],
     provenance: dict[str, Any],
     csv_layout: str = "auto",
+    schedule: tuple[np.ndarray, tuple[str, ...]] | None = None,
 ) -> None:
     """Write the five output files of one retargeted item into ``out_dir``.
 
     ``csv_layout``: ``auto`` (the robot's default, ``csv_layouts.DEFAULT_LAYOUT``) or one of
-    ``csv_layouts.LAYOUTS``; the layout used is recorded in the provenance.
+    ``csv_layouts.LAYOUTS``; the layout used is recorded in the provenance. ``schedule``:
+    the stance schedule ``(contacts (T, F) bool, foot_names)`` written into trajectory.npz.
     """
     from stages.retarget.csv_layouts import (
         resolve_layout,
@@ -87,6 +89,8 @@ def write_item(
         base_body=robot.config.base_body,
         base_known=True,
         provenance={**provenance, "csv_layout": layout},
+        contacts=schedule[0] if schedule is not None else None,
+        foot_names=schedule[1] if schedule is not None else (),
     )
     save_trajectory(traj, out_dir)
     write_trajectory_csv(Path(out_dir) / "trajectory.csv", traj, robot, layout)

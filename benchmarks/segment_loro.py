@@ -4,7 +4,8 @@ For each labelled recording, the detector's threshold value is chosen on the *ot
 labelled recordings (the grid value with the best pooled F1 of cut precision and recall;
 among equal F1 the middle of the tied values, i.e. the centre of the plateau) and scored
 on the held-out one: cut precision / recall at +-0.5 s (one-to-one) and the ACA-style
-frame accuracy (Hungarian-matched segments). The same is done for the fixed-ratio
+frame accuracy (Hungarian-matched segments). A second pass chooses the windows too
+(quantile x window_s x model_s) the same way. The same is done for the fixed-ratio
 detector and for the raw-quaternion baseline features, in the same run. The unlabelled
 shipped clips' cut counts at the defaults are printed as a sanity check.
 
@@ -83,11 +84,58 @@ def f1(rows: list[dict]) -> float:
     return 2 * p * r / (p + r) if p + r else 0.0
 
 
-def choose(values: list[float], results: dict[float, list[dict]]) -> float:
-    """Best pooled F1; ties: the middle of the tied values (the plateau's centre)."""
+def choose(values: list, results: dict, index: dict | None = None):
+    """Best pooled F1; among ties the one with the most tied grid neighbours (the inside of
+    the plateau; first in grid order on equal counts). ``index``: value -> grid position
+    tuple (default: the position in ``values``)."""
+    index = index or {v: (k,) for k, v in enumerate(values)}
     best = max(f1(results[v]) for v in values)
     tied = [v for v in values if f1(results[v]) >= best - 1e-12]
-    return tied[(len(tied) - 1) // 2]
+
+    def neighbours(v) -> int:
+        return sum(max(abs(a - b) for a, b in zip(index[v], index[u])) == 1 for u in tied)
+
+    return max(tied, key=neighbours)
+
+
+WINDOW_GRID = {"window_s": [1.5, 2.0, 2.5], "model_s": [0.75, 1.0, 1.25]}
+
+
+def windows_loro(folders: dict[str, Path], labels) -> list[dict]:
+    """Leave-one-recording-out over quantile x window_s x model_s (69-dim, chi2 rule)."""
+    import itertools
+
+    from stages.segment.params import SegmentParams
+
+    axes = [GRIDS["chi2"], WINDOW_GRID["window_s"], WINDOW_GRID["model_s"]]
+    grid = list(itertools.product(*axes))
+    index = {g: tuple(ax.index(v) for ax, v in zip(axes, g)) for g in grid}
+    res = {
+        g: {i: score(folders[i], "spatiotemporal", SegmentParams(
+                quantile=g[0], window_s=g[1], model_s=g[2], plot=False), labels)
+            for i in LABELLED}
+        for g in grid
+    }  # fmt: skip
+    out = []
+    print("\nquantile x window_s x model_s, chosen on the other recording:")
+    for held in LABELLED:
+        train = [i for i in LABELLED if i != held]
+        g = choose(grid, {k: [res[k][i] for i in train] for k in grid}, index)
+        r = res[g][held]
+        p, rc = (r["A"] / r["Q"] if r["Q"] else 0.0), r["A"] / r["M"]
+        perfect = sum(f1([res[k][i] for i in train]) == 1.0 for k in grid)
+        print(
+            f"  held out {held}: quantile {g[0]:g}, window {g[1]} s, model {g[2]} s"
+            f" (P = R = 1 on the other at {perfect} of {len(grid)} settings) ->"
+            f" {r['A']}/{r['Q']}/{r['M']}  P {p:.3f}  R {rc:.3f}  acc {r['accuracy']:.3f}"
+        )
+        out.append({
+            "held_out": held, "quantile": g[0], "window_s": g[1], "model_s": g[2],
+            "A": r["A"], "Q": r["Q"], "M": r["M"], "precision": p, "recall": rc,
+            "frame_accuracy": r["accuracy"], "perfect_on_training": perfect,
+            "grid": {f"{k[0]:g},{k[1]},{k[2]}": res[k] for k in grid},
+        })  # fmt: skip
+    return out
 
 
 def main() -> None:
@@ -131,6 +179,7 @@ def main() -> None:
                         "recall": rc, "frame_accuracy": r["accuracy"],
                         "grid": {str(g): {i: res[g][i] for i in LABELLED} for g in grid},
                     })  # fmt: skip
+        report["windows"] = windows_loro(folders, labels)
         d = SegmentParams(plot=False)
         print(f"\nunlabelled clips at the defaults (threshold {d.threshold}, "
               f"quantile {d.quantile}, window {d.window_s} s, model {d.model_s} s):")  # fmt: skip

@@ -27,32 +27,16 @@ class PageLoad(NamedTuple):
 
 def load_page(path: Path) -> PageLoad:
     """Load ``path`` offline; wait until every image decoded and every video has metadata."""
-    from playwright.sync_api import sync_playwright
-
-    errors: list[str] = []
-    failed: list[str] = []
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        page = browser.new_page()
-        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        page.on("requestfailed", lambda r: failed.append(r.url))
-        page.goto(path.as_uri(), wait_until="load")
-        page.evaluate(
-            "() => Promise.all([...document.images].map(i => { i.loading = 'eager'; return i.decode(); }))"
-        )
-        page.wait_for_function(
-            "() => [...document.querySelectorAll('video')].every(v => v.readyState >= 1)",
-            timeout=60000,
-        )
-        images = page.evaluate(
+    with open_page(path) as p:
+        images = p.page.evaluate(
             "() => [...document.images].map(i => [i.getAttribute('src'), i.naturalWidth])"
         )
-        videos = page.evaluate(
+        videos = p.page.evaluate(
             "() => [...document.querySelectorAll('video')].map(v => [v.getAttribute('src'), v.duration])"
         )
-        browser.close()
-    return PageLoad([tuple(i) for i in images], [tuple(v) for v in videos], errors, failed)
+    return PageLoad(
+        [tuple(i) for i in images], [tuple(v) for v in videos], p.errors, p.failed_requests
+    )
 
 
 def relative_under(page: Path, src: str, root: Path) -> bool:

@@ -59,6 +59,9 @@ keys:
   friction_use_p95: × μ
   friction_use_max: × μ
   post_clip_joints: rad
+  frame_accuracy: (fraction of labelled time)
+  threshold_quantile: (quantile)
+  n_candidate_transitions: count
   precision: ""
   recall: ""
   A: count

@@ -2,11 +2,12 @@
 
     python benchmarks/report_bench.py [pipeline.yaml] [--repeat 5]
 
-Prints the size of outputs/report/ by part (what `zip -r` would send; videos and pictures
-stay where the stages wrote them and are counted separately, as the report links to them)
+Prints the size of outputs/report/ by part (videos and pictures stay where the stages wrote
+them and are counted separately, as the report links to them), of the `runner report --zip`
+bundle (the report and every file it links to, compressed)
 and the median wall time of `runner report` cold (robot meshes decimated, every clip's
 player data written) and warm (nothing changed, what every `runner run` pays).
-Writes outputs/benchmarks/report_bench.json.
+Writes outputs/benchmarks/report_bench.json (a copy of a run: benchmarks/report_bench.json).
 """
 
 from __future__ import annotations
@@ -18,10 +19,14 @@ import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from runner.report import write_bundle  # noqa: E402
 
 
 def size(path: Path) -> int:
@@ -72,6 +77,10 @@ def main() -> None:
         "assets/vendor/ (three.js, uPlot, licences)": size(report / "assets" / "vendor"),
         "linked videos and pictures (in outputs/<stage>/)": linked_media(report),
     }
+    with tempfile.TemporaryDirectory() as tmp:  # what `runner report --zip` writes
+        bundle = Path(tmp) / "report.zip"
+        write_bundle(report, pipeline.parent / "outputs", bundle)
+        parts["runner report --zip (compressed)"] = bundle.stat().st_size
     clips = sorted((report / "clips").glob("*.html"))
     result = {
         "pipeline": str(pipeline.relative_to(ROOT) if pipeline.is_relative_to(ROOT) else pipeline),

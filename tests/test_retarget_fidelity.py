@@ -156,6 +156,7 @@ def test_self_collision_found_in_a_known_pose_and_not_at_rest() -> None:
     m = motion_metrics(robot, qpos, 30.0)
     assert m["self_collision_frames_pct"] == pytest.approx(25.0)
     assert set(m["self_collision_pairs_frames"]) == set(pairs)
+    assert m["self_collision_depth_max_m"] == pytest.approx(-min(pairs.values()))
 
 
 def test_collision_scan_equals_mj_forward() -> None:

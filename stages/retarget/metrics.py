@@ -45,13 +45,16 @@ def penetration_by_body(robot: Any, qpos: np.ndarray) -> tuple[np.ndarray, list[
 
 
 def self_collision_metrics(scan: Any) -> dict[str, Any]:
-    """% of frames with a (non-excluded) self-contact, and frames in contact per body pair."""
+    """% of frames with a (non-excluded) self-contact, the deepest overlap (MuJoCo contact
+    distance, m) and the frames in contact per body pair."""
     pairs: dict[str, int] = {}
     for frame in scan.self_pairs:
         for key in frame:
             pairs[key] = pairs.get(key, 0) + 1
+    depth = max((-d for frame in scan.self_pairs for d in frame.values()), default=0.0)
     return {
         "self_collision_frames_pct": float(100.0 * np.mean([bool(f) for f in scan.self_pairs])),
+        "self_collision_depth_max_m": float(max(depth, 0.0)),
         "self_collision_pairs_frames": dict(sorted(pairs.items(), key=lambda kv: -kv[1])),
     }
 

@@ -50,7 +50,7 @@ keys:
   join_quantile: (quantile)
   quantile: (quantile)
   rough_windows_allowed: ""
-  frame_accuracy: ""
+  frame_accuracy: (fraction of labelled time)
   points: points
   foot_lift_ratio: × human
   foot_height_corr: (Pearson r)
@@ -59,9 +59,6 @@ keys:
   friction_use_p95: × μ
   friction_use_max: × μ
   post_clip_joints: rad
-  frame_accuracy: (fraction of labelled time)
-  threshold_quantile: (quantile)
-  n_candidate_transitions: count
   precision: ""
   recall: ""
   A: count

@@ -44,3 +44,19 @@ def test_units_of_nested_and_suffixed_keys() -> None:
     assert value(0.01666, "keypoint_err_mean_m") == "0.0167 m"
     assert "nounit" in value(3.0, "mystery_number")
     assert value(True, "fell") == "yes" and value(None, "fall_time_s") == "–"
+
+
+def test_no_key_is_given_twice() -> None:
+    """YAML keeps the last of two equal keys silently: the tables must not rely on that."""
+    import yaml
+
+    from stages.report.config import REPORT_FILE, UNITS_FILE
+
+    for path in (UNITS_FILE, REPORT_FILE):
+        for node in yaml.compose(path.read_text()).value:
+            if isinstance(node[1], yaml.MappingNode):
+                keys = [k.value for k, _ in node[1].value]
+                assert len(keys) == len(set(keys)), (
+                    path.name,
+                    sorted({k for k in keys if keys.count(k) > 1}),
+                )

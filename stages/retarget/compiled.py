@@ -95,7 +95,11 @@ def library_path(robot: Any) -> Path:
 
 
 class FullLoop:
-    """``full`` over every frame of a window in one C call: (W, nx), (W, np) -> outputs."""
+    """``full`` over every frame of a window in one C call: (W, nx), (W, np) -> outputs.
+
+    The outputs share one buffer (one allocation per call: the warm start calls this for
+    chunks of two frames, where the per-call overhead is most of the cost).
+    """
 
     def __init__(self, lib: Path, nx: int, n_param: int, shapes: list[tuple[int, int]]) -> None:
         self._lib = ctypes.CDLL(str(lib))
@@ -103,16 +107,22 @@ class FullLoop:
         self._fn.argtypes = [ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
         self._fn.restype = ctypes.c_int
         self.nx, self.n_param, self.shapes = nx, n_param, shapes
+        sizes = [r * c for r, c in shapes]
+        self._offsets = np.concatenate([[0], np.cumsum(sizes)]).tolist()
+        self._ptrs = ctypes.c_void_p * len(shapes)
 
     def __call__(self, X: np.ndarray, P: np.ndarray) -> list[np.ndarray]:
         X = np.ascontiguousarray(X, dtype=float)
         P = np.ascontiguousarray(P, dtype=float)
         w = X.shape[0]
-        outs = [np.empty((w, c, r)) for r, c in self.shapes]  # column-major per frame
-        ptrs = (ctypes.c_void_p * len(outs))(*[o.ctypes.data for o in outs])
+        off = self._offsets
+        buf = np.empty(w * off[-1])
+        base = buf.ctypes.data
+        ptrs = self._ptrs(*[base + 8 * w * o for o in off[:-1]])
         if self._fn(w, X.ctypes.data, P.ctypes.data, ptrs):
             raise RuntimeError("compiled per-frame function failed")
-        return [o.transpose(0, 2, 1) for o in outs]
+        return [buf[w * a : w * b].reshape(w, c, r).transpose(0, 2, 1)  # column-major per frame
+                for a, b, (r, c) in zip(off[:-1], off[1:], self.shapes)]  # fmt: skip
 
 
 def evaluate_full(fm: FrameModel, X: np.ndarray, P: np.ndarray) -> list[np.ndarray]:

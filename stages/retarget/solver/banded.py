@@ -346,7 +346,7 @@ def _step(
         ab[-1] += (np.reshape(lam, (-1, 1)) * (scale + 1e-6)).ravel()
         n_fact += 1
         try:
-            cb = sl.cholesky_banded(ab, lower=False, check_finite=False)
+            cb = sl.cholesky_banded(ab, overwrite_ab=True, lower=False, check_finite=False)
         except np.linalg.LinAlgError:
             return None, act, n_fact
         dx = -sl.cho_solve_banded((cb, False), G.ravel(), check_finite=False).reshape(w, nx)

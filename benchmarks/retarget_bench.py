@@ -228,16 +228,32 @@ def official_rows() -> list[dict]:
 SOLVERS = ("banded", "fatrop", "ipopt")
 
 
+_BACKENDS: dict = {}  # (robot, solver) -> (robot, backend): NLPs built once per window length
+
+
+def _backend(robot_name: str, solver: str):  # noqa: ANN202
+    from stages.retarget.compiled import compiled_frame_model
+    from stages.retarget.solver import make_backend
+    from stages.robot import load_robot
+
+    if (robot_name, solver) not in _BACKENDS:
+        robot = load_robot(robot_name)
+        _BACKENDS[robot_name, solver] = (
+            robot,
+            make_backend(solver, compiled_frame_model(robot), robot),
+        )
+    return _BACKENDS[robot_name, solver]
+
+
 def solver_rows(robot_name: str, clip: str, motion) -> list[dict]:
     """banded, fatrop and IPOPT on the same NLP and warm start (``retarget_nlp``)."""
     from stages.retarget.solve import retarget_nlp
     from stages.retarget.solver.constraints import FAMILIES
-    from stages.robot import load_robot
 
-    robot = load_robot(robot_name)
     rows = []
     for solver in SOLVERS:
-        res = retarget_nlp(motion, robot, 30.0, solver=solver)
+        robot, backend = _backend(robot_name, solver)
+        res = retarget_nlp(motion, robot, 30.0, solver=solver, backend=backend)
         n = res.qpos.shape[0]
         solve_s = sum(w.seconds for w in res.windows)
         rows.append({
@@ -257,7 +273,7 @@ def solver_rows(robot_name: str, clip: str, motion) -> list[dict]:
 
 
 def print_solver_table(rows: list[dict]) -> None:
-    head = ["clip", "robot", "solver", "frames", "fps solve", "fps total", "objective",
+    head = ["clip", "robot", "solver", "frames", "fps solve", "fps total (builds)", "objective",
             "obj. vs best", "max viol. / tol", "iterations", "converged"]  # fmt: skip
     print("\n| " + " | ".join(head) + " |\n|" + "---|" * len(head))
     for r in rows:

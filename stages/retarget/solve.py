@@ -18,7 +18,7 @@ from stages.retarget.compiled import compiled_frame_model
 from stages.retarget.contacts import foot_contacts
 from stages.retarget.frame_model import pack_params
 from stages.retarget.mapping import ORIENTED, Targets, map_motion
-from stages.retarget.solver import Problem, Windowing, WindowStats, make_backend, solve
+from stages.retarget.solver import Backend, Problem, Windowing, WindowStats, make_backend, solve
 from stages.retarget.solver.constraints import violated, violations
 from stages.retarget.solver.problem import CONVERGED, objective
 
@@ -133,12 +133,15 @@ def retarget_nlp(
     mapping_overrides: dict[str, Any] | None = None,
     solver: str = "banded",
     workers: int = 1,
+    backend: Backend | None = None,
 ) -> Result:
     """Retarget one clip by the windowed whole-trajectory NLP.
 
     ``solver``: a backend of ``stages.retarget.solver`` (``banded``, the default,
     ``fatrop`` or ``ipopt``; ``solver_options`` are that solver's own options). ``workers`` > 1 solves segments of
-    the clip in that many processes (``solver.windows``). ``seconds["cpu"]`` is this
+    the clip in that many processes (``solver.windows``). ``backend``: an already built
+    backend for this robot (a benchmark reuses one so that IPOPT's and fatrop's NLPs are
+    built once per window length, as within one long clip). ``seconds["cpu"]`` is this
     process's CPU time: on a loaded machine it measures the per-core cost that wall time
     does not.
     """
@@ -148,7 +151,7 @@ def retarget_nlp(
     targets = map_motion(motion, robot, fps, skeleton, mapping_overrides)
     contact = foot_contacts(targets.human_feet_m, fps)
     fm = compiled_frame_model(robot)
-    backend = make_backend(solver, fm, robot, solver_options)
+    backend = backend or make_backend(solver, fm, robot, solver_options)
     P, q_ref = make_params(robot, targets, w)
     _, base_pos = base_reference(robot, targets)
     t_map = time.perf_counter() - tic

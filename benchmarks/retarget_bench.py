@@ -49,7 +49,7 @@ CLIPS = {
     "bandai_wave": ("bandai/dataset-2_wave-left-hand_normal_001.bvh", {}),
     "goose_step": ("loong_retarget/goose-step/goose-step184_Skeleton0.bvh", {"drop_tpose": True}),
 }
-COLUMNS = ("fps_solved", "keypoint_err_mean_m", "limit_violations", "velocity_violations",
+COLUMNS = ("fps_solved", "fps_cpu", "keypoint_err_mean_m", "limit_violations", "velocity_violations",
            "max_joint_speed_ratio", "penetration_frames_pct", "penetration_max_m",
            "stance_slide_max_m", "jerk_mean")  # fmt: skip
 

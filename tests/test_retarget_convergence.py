@@ -152,3 +152,20 @@ def test_motion_edits_are_exact(clip: Motion) -> None:
     assert np.allclose(speed_up(m, 2).positions(), p[::2], atol=1e-12)
     s = splice([m, reverse(m)])
     assert s.n_frames == 400 and np.allclose(s.root_pos[200, :2], m.root_pos[-1, :2])
+
+
+@pytest.mark.parametrize("robot_name", ["qinglong", "unitree_g1"])
+def test_stress_edits_converge_with_every_constraint_held(
+    clip: Motion, tmp_path: Path, robot_name: str
+) -> None:
+    """A stress-set motion (131_03 mirrored, reversed and sped up 2x, spliced onto itself:
+    an abrupt pose change mid-clip) through the stage: converged, no frame more than 1 cm
+    under the floor, no velocity or position violation."""
+    from stages.motion.transforms import mirror, reverse, speed_up, splice
+
+    a = _slice(clip, 0, 4 * 60)
+    m = splice([speed_up(mirror(reverse(a)), 2), a])
+    _, met = _run_stage(m, tmp_path, robot=robot_name)
+    assert met["converged"] is True and met["frames"] == 90
+    assert met["penetration_frames_pct"] == 0.0
+    assert met["velocity_violations"] == 0 and met["limit_violations"] == 0

@@ -280,6 +280,12 @@ def test_stage_writes_contract_outputs(motions: dict[str, Motion], tmp_path: Pat
                 "stance_slide_max_m", "jerk_mean", "solve_seconds", "fps_solved"):  # fmt: skip
         assert key in metrics
     assert metrics["limit_violations"] == 0 and metrics["max_joint_speed_ratio"] <= 1.0
+    # issue 14's contract: fidelity to the human and self-collision
+    limbs = metrics["limb_dir_err_deg"]
+    assert set(limbs) >= {"left_upper_arm", "right_forearm", "trunk", "overall"}
+    assert 0.0 <= limbs["overall"] < 20.0
+    assert metrics["foot_lift_ratio"] is None or metrics["foot_lift_ratio"] > 0
+    assert 0.0 <= metrics["self_collision_frames_pct"] <= 100.0
     assert (out / "trajectory.csv").read_text().count("\n") == 31 and (
         out / "joints.png"
     ).stat().st_size > 1000

@@ -154,6 +154,7 @@ def test_ccd_stage_outputs(goose, tmp_path: Path) -> None:
                 "stance_slide_max_m", "jerk_mean", "solve_seconds", "fps_solved"):  # fmt: skip
         assert key in metrics
     assert metrics["method"] == "ccd" and metrics["limit_violations"] == 0
+    assert {"limb_dir_err_deg", "foot_lift_ratio", "self_collision_frames_pct"} <= set(metrics)
     assert metrics["ccd_chains"] and all(
         metrics["ccd_error_end_m"][k] < metrics["ccd_error_start_m"][k]
         for k in metrics["ccd_chains"]

@@ -62,4 +62,5 @@ def test_mink_stage_outputs_and_limits(tmp_path: Path) -> None:
     assert traj.robot == "unitree_g1" and traj.base_body == "pelvis" and traj.n_frames == 60
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["method"] == "mink" and metrics["limit_violations"] == 0
+    assert {"limb_dir_err_deg", "foot_lift_ratio", "self_collision_frames_pct"} <= set(metrics)
     assert metrics["max_joint_speed_ratio"] <= 1.0 + 1e-6 and metrics["keypoint_err_mean_m"] < 0.05

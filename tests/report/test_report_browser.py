@@ -33,6 +33,25 @@ stages:
 """
 
 
+#: Waits on the player: generous, since a loaded machine renders WebGL in software slowly.
+SLOW_MS = 120_000
+#: Pause the player if it is playing, in one script turn (no animation frame in between).
+PAUSE_JS = """() => {
+  const play = document.getElementById('mf-play');
+  const playing = play.textContent.includes('pause');
+  if (playing) play.click();
+  return {playing, frame: Number(document.getElementById('mf-frame').dataset.frame),
+          last: Number(document.getElementById('mf-slider').max)};
+}"""
+#: The frame shown after the page has drawn five more animation frames.
+FRAME_AFTER_REDRAWS_JS = """() => new Promise(done => {
+  let n = 0;
+  const step = () => (++n < 5 ? requestAnimationFrame(step)
+                              : done(Number(document.getElementById('mf-frame').dataset.frame)));
+  requestAnimationFrame(step);
+})"""
+
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("report")
@@ -79,17 +98,23 @@ def test_clip_page_and_player(report: Path) -> None:
         page = p.page
         assert broken_links(page, page_path, report) == []
         page.wait_for_function(
-            "() => Number(document.getElementById('mf-view').dataset.meshes) > 0"
+            "() => Number(document.getElementById('mf-view').dataset.meshes) > 0", timeout=SLOW_MS
         )
         meshes = int(page.get_attribute("#mf-view", "data-meshes"))
         assert meshes >= 30  # Qinglong's URDF visuals: 31 STL meshes and the torso box
         assert page.get_attribute("#mf-frame", "data-frame") == "0"
         page.click("#mf-play")
         page.wait_for_function(
-            "() => Number(document.getElementById('mf-frame').dataset.frame) > 10"
+            "() => Number(document.getElementById('mf-frame').dataset.frame) > 10", timeout=SLOW_MS
         )
-        page.click("#mf-play")  # pause
-        frame = int(page.get_attribute("#mf-frame", "data-frame"))
+        # Playback follows the wall clock: on a loaded machine the 5 s clip may have played to
+        # its end (and stopped itself) before the test acts, and a click then would restart it.
+        # So pause in one script turn, only while playing, then check nothing moves any more.
+        paused = page.evaluate(PAUSE_JS)
+        assert paused["playing"] or paused["frame"] == paused["last"], paused
+        assert page.evaluate(FRAME_AFTER_REDRAWS_JS) == paused["frame"]  # paused: it stays
+        assert page.inner_text("#mf-play").endswith("play")
+        frame = paused["frame"]
         assert int(page.input_value("#mf-slider")) == frame  # the slider follows the player
         page.fill("#mf-slider", "120")
         page.dispatch_event("#mf-slider", "input")

@@ -9,7 +9,6 @@ contact phases shaded).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from pydantic import Field
@@ -52,6 +51,7 @@ class DynamicsStage(Stage):
         import numpy as np
 
         from runner.errors import StageError
+        from stages.metrics_json import write_metrics
         from stages.robot import load_robot
         from stages.robot.dynamics import dynamics_metrics, inverse_dynamics
         from stages.trajectory import TRAJECTORY_FILE, conform_to_robot, load_trajectory
@@ -114,19 +114,4 @@ class DynamicsStage(Stage):
                 plot_dynamics(dyn, out_dir / "dynamics.png", f"{robot.name}: {inputs.item}")
             )
         metrics["files"] = files
-        (out_dir / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2) + "\n")
-
-
-def _clean(x):
-    """JSON-safe: numpy scalars to Python, NaN/inf to None, floats rounded to 9 digits."""
-    import math
-
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if hasattr(x, "item") and not isinstance(x, (str, bytes)):
-        x = x.item()
-    if isinstance(x, float):
-        return round(x, 9) if math.isfinite(x) else None
-    return x
+        write_metrics(out_dir / "metrics.json", metrics)

@@ -10,7 +10,6 @@ design, or a JointState bag ingest. One task per item. Outputs in
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Literal
 
@@ -96,6 +95,7 @@ class ValidateStage(Stage):
         import numpy as np
 
         from runner.errors import StageError
+        from stages.metrics_json import write_metrics
         from stages.robot import load_robot
         from stages.trajectory import TRAJECTORY_FILE, conform_to_robot, load_trajectory
         from stages.validate.gains import validation_gains
@@ -240,7 +240,7 @@ class ValidateStage(Stage):
                 sheet_frames=params.contact_sheet_frames,
             )
         metrics["files"] = files
-        (out_dir / "metrics.json").write_text(json.dumps(_clean(metrics), indent=2) + "\n")
+        write_metrics(out_dir / "metrics.json", metrics)
 
 
 def whole_body_controller(robot, traj, sm, ref, params: ValidateParams, path: Path):
@@ -272,18 +272,3 @@ def _verdict(metrics: dict, keypoint_threshold_m: float) -> dict:
         "pass_keypoint_err_m": keypoint_threshold_m,
         "passed": (not fell) and metrics["keypoint_err_root_rel_m"] < keypoint_threshold_m,
     }
-
-
-def _clean(x):
-    """JSON-safe: numpy scalars to Python, NaN/inf to None, floats rounded to 9 digits."""
-    import math
-
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if hasattr(x, "item") and not isinstance(x, (str, bytes)):
-        x = x.item()
-    if isinstance(x, float):
-        return round(x, 9) if math.isfinite(x) else None
-    return x

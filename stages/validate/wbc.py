@@ -588,12 +588,13 @@ class WbcController:
 
         qp = self.qp
         if self.started:
-            qp.settings.initial_guess = self.warm
             qp.update(Hq, g, A, self.b, C, l, u)
-        else:
+            qp.solve()
+        else:  # the first solve cold; from then on warm-started from the last step's
             qp.init(Hq, g, A, self.b, C, l, u)
+            qp.solve()
+            qp.settings.initial_guess = self.warm
             self.started = True
-        qp.solve()
         ok = qp.results.info.status == self.solved
         if ok:  # else: the last torques again (counted)
             x = qp.results.x

@@ -134,6 +134,8 @@ def retarget_nlp(
     solver: str = "banded",
     workers: int = 1,
     backend: Backend | None = None,
+    dynamics: str = "none",
+    zmp_margin_m: float = 0.02,
 ) -> Result:
     """Retarget one clip by the windowed whole-trajectory NLP.
 
@@ -143,7 +145,8 @@ def retarget_nlp(
     backend for this robot (a benchmark reuses one so that IPOPT's and fatrop's NLPs are
     built once per window length, as within one long clip). ``seconds["cpu"]`` is this
     process's CPU time: on a loaded machine it measures the per-core cost that wall time
-    does not.
+    does not. ``dynamics``: ``none`` (kinematic) or ``zmp`` (the ``zmp`` constraint family,
+    ``solver.zmp``, with the support polygon shrunk by ``zmp_margin_m``).
     """
     cpu = time.process_time()
     w = {**DEFAULT_WEIGHTS, **(weights or {})}
@@ -151,7 +154,16 @@ def retarget_nlp(
     targets = map_motion(motion, robot, fps, skeleton, mapping_overrides)
     contact = foot_contacts(targets.human_feet_m, fps)
     fm = compiled_frame_model(robot)
-    backend = backend or make_backend(solver, fm, robot, solver_options)
+    support, zm = None, None
+    if dynamics == "zmp":
+        from stages.retarget.contacts import stance_schedule
+        from stages.retarget.solver.zmp import build_zmp_model, support_schedule
+
+        support = support_schedule(robot, *stance_schedule(robot, targets.human_feet_m, fps))
+        zm = build_zmp_model(robot, fps, zmp_margin_m)
+    elif dynamics != "none":
+        raise ValueError(f"dynamics {dynamics!r}: use none or zmp")
+    backend = backend or make_backend(solver, fm, robot, solver_options, zm)
     P, q_ref = make_params(robot, targets, w)
     _, base_pos = base_reference(robot, targets)
     t_map = time.perf_counter() - tic
@@ -166,7 +178,8 @@ def retarget_nlp(
     s_acc = np.full(fm.nx, np.sqrt(w["acceleration"]) * fps**2)
     s_acc[0:6] = np.sqrt(w["base_acceleration"]) * fps**2
     vel = np.minimum(lim.velocity_rad_s, 1e3) * 0.99 / fps
-    pr = Problem(fm, np.ascontiguousarray(P.T), x0.T.copy(), s_acc, lower, upper, vel, contact)
+    pr = Problem(fm, np.ascontiguousarray(P.T), x0.T.copy(), s_acc, lower, upper, vel, contact,
+                 support, zm)  # fmt: skip
     tic = time.perf_counter()
     x, stats = solve(pr, backend, Windowing(window, overlap), workers)
     t_nlp = time.perf_counter() - tic

@@ -37,6 +37,10 @@ class RetargetParams(Params):
     csv_layout: Literal["auto", "openloong", "unitree_lafan", "plain"] = "auto"
     # floor friction coefficient of the dynamics metrics (the ``dynamics`` stage's ``mu``)
     mu: float = Field(0.8, gt=0)
+    # dynamics in the NLP: none (kinematic) or zmp (ZMP in the shrunk support polygon,
+    # ballistic COM in flight: solver/zmp.py; needs solver: ipopt)
+    dynamics: Literal["none", "zmp"] = "none"
+    zmp_margin_m: float = Field(0.02, ge=0)  # the support polygon shrunk by this, m
 
 
 def load_inputs(inputs: Inputs, robot_param: str) -> tuple[Any, Any]:
@@ -100,6 +104,13 @@ class RetargetStage(Stage):
         from stages.retarget.solve import DEFAULT_WEIGHTS, retarget_nlp
         from stages.retarget.write import check_layout, write_item
 
+        from stages.retarget.solver import ZMP_BACKENDS
+
+        if params.dynamics != "none" and params.solver not in ZMP_BACKENDS:
+            raise StageError(
+                f"params.dynamics: {params.dynamics} needs solver: {' or '.join(ZMP_BACKENDS)}"
+                f" (solver {params.solver} has no zmp constraint family); set params.solver"
+            )
         unknown = sorted(set(params.weights) - set(DEFAULT_WEIGHTS))
         if unknown:
             raise StageError(f"params.weights: unknown {unknown}; known: {sorted(DEFAULT_WEIGHTS)}")
@@ -111,6 +122,8 @@ class RetargetStage(Stage):
                 dict(getattr(params, params.solver, {})), params.skeleton, dict(params.mapping),
                 solver=params.solver,
                 workers=params.workers,
+                dynamics=params.dynamics,
+                zmp_margin_m=params.zmp_margin_m,
             )  # fmt: skip
         except (SkeletonError, MappingParamError) as exc:
             raise StageError(f"{inputs.path}: {exc}") from None
@@ -121,6 +134,7 @@ class RetargetStage(Stage):
         metrics.update(
             method="nlp",
             solver=params.solver,
+            dynamics=params.dynamics,
             robot=robot.name,
             solve_seconds=res.seconds["total"],
             seconds=res.seconds,

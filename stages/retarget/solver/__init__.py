@@ -23,11 +23,20 @@ from stages.retarget.solver.windows import Backend, Windowing, solve
 BACKENDS: tuple[str, ...] = ("banded", "fatrop", "ipopt")
 
 
+#: The backends that take the ``zmp`` constraint family (``dynamics: zmp``).
+ZMP_BACKENDS: tuple[str, ...] = ("ipopt",)
+
+
 def make_backend(
-    name: str, fm: FrameModel, robot: Any, options: dict[str, Any] | None = None
+    name: str, fm: FrameModel, robot: Any, options: dict[str, Any] | None = None, zm: Any = None
 ) -> Backend:
     """The backend called ``name`` for the robot whose (compiled) frame model is ``fm``;
-    ``options`` are the solver's own options (IPOPT's ``ipopt.*``, fatrop's names)."""
+    ``options`` are the solver's own options (IPOPT's ``ipopt.*``, fatrop's names); ``zm``
+    the ``zmp.ZmpModel`` when the zmp family is on (``ZMP_BACKENDS`` only)."""
+    if zm is not None and name not in ZMP_BACKENDS:
+        raise ValueError(
+            f"solver {name!r} has no zmp constraint family; use solver: {ZMP_BACKENDS[0]}"
+        )
     if name == "banded":
         from stages.retarget.solver.banded import Banded
 
@@ -35,7 +44,7 @@ def make_backend(
     if name == "ipopt":
         from stages.retarget.solver.ipopt import Ipopt
 
-        return Ipopt(fm, options)
+        return Ipopt(fm, options, zm)
     if name == "fatrop":
         from stages.retarget.frame_model import frame_model
         from stages.retarget.solver.fatrop import Fatrop
@@ -44,5 +53,5 @@ def make_backend(
     raise ValueError(f"solver {name!r}: use one of {', '.join(BACKENDS)}")
 
 
-__all__ = ["BACKENDS", "Backend", "Problem", "Window", "WindowInfo", "WindowStats", "Windowing",
+__all__ = ["BACKENDS", "ZMP_BACKENDS", "Backend", "Problem", "Window", "WindowInfo", "WindowStats", "Windowing",
            "make_backend", "solve"]  # fmt: skip

@@ -10,7 +10,10 @@ by these measures on the frames it was free to move (not by its own stopping tes
 * ``velocity_ratio``: joint speed above the velocity bound (0.99 x the URDF limit), as a
   fraction of the bound (0.003: 0.3 % over the bound, still under the URDF limit);
 * ``position_rad``: joint angles outside their limits, rad;
-* ``stance_m``: horizontal motion of a stance foot keypoint between two contact frames, m.
+* ``stance_m``: horizontal motion of a stance foot keypoint between two contact frames, m;
+* ``zmp_m`` (only with ``dynamics: zmp``, ``zmp.py``): the point-mass multi-body ZMP's
+  distance outside the shrunk support polygon in contact frames, or in flight the COM's
+  deviation from the ballistic acceleration times dt^2, m.
 
 A new family (e.g. self-collision distances) adds a ``Family`` here with its per-frame
 measure, its rows to the per-frame inequality function of ``frame_model`` (the backends
@@ -74,11 +77,20 @@ def _stance(e: Evaluation) -> np.ndarray:
     return _pairs_to_frames(slide.max(axis=1) if len(slide) else np.zeros(0), len(e.X))
 
 
+def _zmp(e: Evaluation) -> np.ndarray:
+    if e.win.zmp is None:
+        return np.zeros(len(e.X))
+    from stages.retarget.solver.zmp import violation
+
+    return violation(e.win.zmp, e.X, e.win.P, e.win.support)
+
+
 FAMILIES: tuple[Family, ...] = (
     Family("ground_m", 1e-3, _ground),
     Family("velocity_ratio", 3e-3, _velocity, pairs=True),
     Family("position_rad", 1e-4, _position),
     Family("stance_m", 1e-4, _stance, pairs=True),
+    Family("zmp_m", 1e-3, _zmp),
 )
 
 

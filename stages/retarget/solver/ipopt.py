@@ -4,7 +4,10 @@ One window of W frames is one NLP: variables are every frame's ``x = [base xyz, 
 rotation increment w, joints]``; the cost is the per-frame residuals of ``frame_model``
 plus weighted joint accelerations; hard constraints are joint position limits (bounds),
 joint velocity limits (linear), ground heights of the sole and limb points, and stance
-feet fixed horizontally between consecutive contact frames. Structure is exploited
+feet fixed horizontally between consecutive contact frames, and with ``dynamics: zmp`` the
+rows of the ``zmp`` family (``zmp.py``: its sole-point weights are extra variables after
+the frames'; its Jacobian and the Hessian of its Lagrangian term by CasADi AD of the
+per-frame SX functions). Structure is exploited
 throughout: the non-linear parts are per-frame SX functions mapped over the window, the
 Hessian is Gauss-Newton (block-diagonal ``J^T J`` from the per-frame residual Jacobians
 plus the constant banded smoothness block) supplied to IPOPT as ``hess_lag``, and MUMPS
@@ -60,6 +63,8 @@ class WindowSolver(NamedTuple):
     n_ground: int
     n_vel: int
     n_stance: int
+    n_zmp: int = 0  # rows of the zmp family (0: no dynamics)
+    n_lambda: int = 0  # its extra variables
 
 
 def _blockdiag(blocks: ca.MX, n_cols: int) -> ca.MX:
@@ -77,7 +82,9 @@ def _difference(n_rows: int, n_frames: int) -> ca.DM:
     return ca.DM(ca.Sparsity(m.shape[0], m.shape[1], m.indptr, m.indices), m.data)
 
 
-def build_window_solver(fm: FrameModel, n_frames: int, options: dict[str, Any]) -> WindowSolver:
+def build_window_solver(
+    fm: FrameModel, n_frames: int, options: dict[str, Any], zm: Any = None
+) -> WindowSolver:
     """Build the NLP of a window of ``n_frames`` (>= 2) frames.
 
     The objective, its gradient, the constraint Jacobian and the Gauss-Newton Hessian
@@ -109,14 +116,30 @@ def build_window_solver(fm: FrameModel, n_frames: int, options: dict[str, Any]) 
     g = ca.vertcat(ca.vec(G), V, S)
     jac_g = ca.vertcat(_blockdiag(JG, nx), ca.MX(dV), ca.mtimes(dS, _blockdiag(JF, nx)))
     lam_f = ca.MX.sym("lam_f")
-    lam_g = ca.MX.sym("lam_g", g.numel())
     H = _blockdiag(fm.gn.map(w)(X, P)[2], nx) + ca.triu(ca.mtimes(D2.T, D2))
+    n_zmp = n_lambda = 0
+    if zm is not None:
+        from stages.retarget.solver.zmp import ROWS, zmp_rows
+
+        Lam = ca.MX.sym("Lam", zm.n_points, w)
+        n_lambda = zm.n_points * w
+        n_zmp = ROWS * (w - 2)
+        lam_z = ca.MX.sym("lam_z", n_zmp)
+        Z, JZ, HZ = zmp_rows(zm, X, P, Lam, lam_z)
+        jac_g = ca.vertcat(ca.horzcat(jac_g, ca.MX(jac_g.shape[0], n_lambda)), JZ)
+        g = ca.vertcat(g, Z)
+        H = ca.diagcat(H, ca.MX(n_lambda, n_lambda))
+        x = ca.vertcat(x, ca.vec(Lam))
+    lam_g = ca.MX.sym("lam_g", g.numel())
+    hess = lam_f * H
+    if zm is not None:  # the constraint curvature of the zmp rows (the others: GN, linear)
+        hess = hess + ca.substitute(HZ, lam_z, lam_g[-n_zmp:])
     opts = {**IPOPT_DEFAULTS, **options}
     opts["grad_f"] = ca.Function("grad_f", [x, p], [f, grad_f])
     opts["jac_g"] = ca.Function("jac_g", [x, p], [g, jac_g])
-    opts["hess_lag"] = ca.Function("hess_gn", [x, p, lam_f, lam_g], [ca.triu(lam_f * H)])
+    opts["hess_lag"] = ca.Function("hess_gn", [x, p, lam_f, lam_g], [ca.triu(hess)])
     solver = ca.nlpsol("retarget", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)
-    return WindowSolver(solver, w, int(G.numel()), int(V.numel()), int(S.numel()))
+    return WindowSolver(solver, w, int(G.numel()), int(V.numel()), int(S.numel()), n_zmp, n_lambda)
 
 
 #: IPOPT return statuses by window outcome (anything else is ``failed``).
@@ -135,15 +158,17 @@ class Ipopt:
 
     name = "ipopt"
 
-    def __init__(self, fm: FrameModel, options: dict[str, Any] | None = None) -> None:
-        self.fm, self.options = fm, {**IPOPT_DEFAULTS, **(options or {})}
+    def __init__(
+        self, fm: FrameModel, options: dict[str, Any] | None = None, zm: Any = None
+    ) -> None:
+        self.fm, self.options, self.zm = fm, {**IPOPT_DEFAULTS, **(options or {})}, zm
         self._solvers: dict[tuple[int, int], WindowSolver] = {}
 
     def _solver(self, w: int, effort: int) -> WindowSolver:
         if (w, effort) not in self._solvers:
             opts = dict(self.options)
             opts["ipopt.max_iter"] = int(opts["ipopt.max_iter"]) * effort
-            self._solvers[w, effort] = build_window_solver(self.fm, w, opts)
+            self._solvers[w, effort] = build_window_solver(self.fm, w, opts, self.zm)
         return self._solvers[w, effort]
 
     def solve(
@@ -160,12 +185,24 @@ class Ipopt:
         fixed = np.repeat(win.stance, 2, axis=1).ravel()  # rows: lx, ly, rx, ry per pair
         lbg = np.concatenate([np.tile(win.ground_lower_m, w), -vmax, np.where(fixed, 0.0, -np.inf)])
         ubg = np.concatenate([np.full(ws.n_ground, np.inf), vmax, np.where(fixed, 0.0, np.inf)])
+        x0, lbx, ubx = X0.ravel(), lbx.ravel(), ubx.ravel()
+        if ws.n_zmp:
+            from stages.retarget.solver.zmp import bounds
+
+            on = win.support.astype(float)  # (W, P): weights only on points in contact
+            lam0 = on / np.maximum(on.sum(axis=1, keepdims=True), 1.0)
+            # Lam is (P, W) column-major: frame t's weights are contiguous
+            x0 = np.concatenate([x0, lam0.ravel()])
+            lbx = np.concatenate([lbx, np.zeros(ws.n_lambda)])
+            ubx = np.concatenate([ubx, on.ravel()])
+            zl, zu = bounds(win.support, held)
+            lbg, ubg = np.concatenate([lbg, zl]), np.concatenate([ubg, zu])
         tic = time.perf_counter()
-        sol = ws.solver(x0=X0.ravel(), p=np.concatenate([win.P.ravel(), win.s_acc]),
-                        lbx=lbx.ravel(), ubx=ubx.ravel(), lbg=lbg, ubg=ubg)  # fmt: skip
+        sol = ws.solver(x0=x0, p=np.concatenate([win.P.ravel(), win.s_acc]),
+                        lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)  # fmt: skip
         seconds = time.perf_counter() - tic
         st = ws.solver.stats()
-        X = np.asarray(sol["x"]).reshape(w, nx)
+        X = np.asarray(sol["x"])[: w * nx].reshape(w, nx)
         detail = str(st.get("return_status"))
         status = IPOPT_STATUS.get(detail, FAILED)
         return X, None, WindowInfo(status, int(st.get("iter_count", 0)), seconds, detail)

@@ -10,7 +10,7 @@ trailing frames at a seam between parallel segments).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -29,6 +29,8 @@ class Window(NamedTuple):
     stance: np.ndarray  # (W - 1, 2) bool: left/right foot fixed between t and t + 1
     n_fixed: int  # leading frames held at their start values
     n_fixed_tail: int = 0  # trailing frames held too (seams between parallel segments)
+    support: np.ndarray | None = None  # (W, P) sole points in contact (dynamics: zmp)
+    zmp: Any = None  # zmp.ZmpModel of the zmp family, or None (no dynamics)
 
 
 def held_frames(win: Window, w: int) -> np.ndarray:
@@ -50,6 +52,8 @@ class Problem(NamedTuple):
     upper: np.ndarray
     vmax: np.ndarray  # (n_joint,) joint velocity limit x frame time, rad
     contact: np.ndarray  # (T, 2) bool human foot contact, left/right
+    support: np.ndarray | None = None  # (T, P) sole points in contact (dynamics: zmp)
+    zmp: Any = None  # zmp.ZmpModel: the zmp constraint family is on (dynamics: zmp)
 
     @property
     def n_frames(self) -> int:
@@ -58,13 +62,16 @@ class Problem(NamedTuple):
     def window(self, start: int, end: int, n_fixed: int, n_fixed_tail: int = 0) -> Window:
         """Frames [start, end): a stance foot is fixed between two consecutive contact frames."""
         c = self.contact[start:end]
+        sup = self.support[start:end] if self.support is not None else None
         return Window(self.P[start:end], self.s_acc, self.lower, self.upper, self.vmax,
-                      self.fm.ground_lower_m, c[1:] & c[:-1], n_fixed, n_fixed_tail)  # fmt: skip
+                      self.fm.ground_lower_m, c[1:] & c[:-1], n_fixed, n_fixed_tail,
+                      sup, self.zmp)  # fmt: skip
 
     def segment(self, start: int, end: int) -> Problem:
         """The same problem restricted to frames [start, end)."""
+        sup = self.support[start:end] if self.support is not None else None
         return self._replace(P=self.P[start:end], x_init=self.x_init[start:end],
-                             contact=self.contact[start:end])  # fmt: skip
+                             contact=self.contact[start:end], support=sup)  # fmt: skip
 
 
 #: Window outcomes, whichever backend ran.

@@ -1,0 +1,250 @@
+"""Constraint family ``zmp`` (retarget param ``dynamics: zmp``): a ZMP the floor can produce.
+
+In every frame where the human has ground contact, the zero-moment point of the robot's
+motion lies inside the support polygon of its sole points in contact, shrunk by a margin
+(``zmp_margin_m``); in flight (no contact) the centre of mass follows a ballistic arc.
+
+**The ZMP in the NLP** is the multi-body ZMP of point-mass links: each Pinocchio body's
+mass at its centre of mass, accelerations by central differences over frames t - 1, t,
+t + 1 (so each constraint couples three neighbouring frames)::
+
+    zmp_xy = sum_i m_i ((a_iz + g) p_ixy - p_iz a_ixy) / sum_i m_i (a_iz + g)
+
+(floor ``z = 0``). It omits the links' own rotational inertia (``I_i dw_i/dt``); the exact
+multi-body ZMP (``stages.robot.dynamics``, RNEA) includes it, and the benchmark
+``benchmarks/kinodynamic_bench.py`` measures the difference.
+
+**Inside the polygon** is written without the polygon: the ZMP is a convex combination of
+the shrunk sole points in contact, ``zmp = sum_j lambda_j s_j``, ``lambda_j >= 0``,
+``sum_j lambda_j = 1``, ``lambda_j = 0`` on points not in contact (the convex hull of the
+points is exactly the set of such combinations). The weights ``lambda`` (P per frame) are
+extra variables of the window NLP. Multiplied out by the vertical force (so no division):
+
+    sum_i m_i ((a_iz + g) p_ixy - p_iz a_ixy) - M (a_cz + g) sum_j lambda_j s_jxy = 0
+    a_cz + g >= 0                                          (the floor only pushes)
+
+A sole point is shrunk by ``margin`` towards its foot's sole centre along both sole axes,
+so one foot's polygon is its sole shrunk by the margin and a double support polygon is
+inside the hull of the two soles shrunk by the margin (conservative). In flight the rows
+are ``a_cx = a_cy = 0``, ``a_cz = -g``.
+
+The rows of every interior frame are always present (one NLP per window length); the
+schedule enters through their bounds (``bounds``), so frames whose three frames are all
+held get no constraint.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import casadi as ca
+import numpy as np
+
+from stages.robot.dynamics import (
+    GRAVITY_M_S2,
+    convex_hull,
+    distance_outside_polygon,
+    schedule_points,
+    sole_points,
+)
+
+#: Rows per interior frame: ZMP x, ZMP y (stance, = 0), vertical force (>= 0 in stance,
+#: = 0 in flight), COM acceleration x, y (= 0 in flight), sum of lambda (= 1 in stance).
+ROWS = 6
+
+
+class ZmpModel(NamedTuple):
+    """Per-frame SX functions of the ZMP family for one robot, margin and frame rate."""
+
+    n_points: int  # P sole points (robot.yaml ``feet``), lambda variables per frame
+    links: ca.Function  # (x, p) -> (3, L) link COM positions
+    soles: ca.Function  # (x, p) -> (3, P) shrunk sole points
+    masses: np.ndarray  # (L,) kg
+    fps: float
+    margin_m: float
+
+
+def shrunk_sole_points(robot: Any, margin_m: float) -> np.ndarray:
+    """(P, 3) robot.yaml sole points (foot frames) moved ``margin_m`` towards their foot's
+    sole centre along x and y (at most onto it)."""
+    soles = sole_points(robot)
+    out = soles.local_m.copy()
+    for fi in range(len(soles.foot_names)):
+        sel = soles.point_foot == fi
+        centre = out[sel, :2].mean(axis=0)
+        d = out[sel, :2] - centre
+        out[sel, :2] = centre + np.sign(d) * np.maximum(np.abs(d) - margin_m, 0.0)
+    return out
+
+
+def build_zmp_model(robot: Any, fps: float, margin_m: float) -> ZmpModel:
+    """The family's functions of the frame model's variables ``(x, p)`` (``frame_model``)."""
+    from stages.retarget.frame_model import frame_model
+    from stages.robot.casadi_kin import casadi_kinematics
+
+    fm = frame_model(robot)  # the SX functions (the compiled ones take numbers only)
+    ck = casadi_kinematics(robot)
+    model = robot.pin_model
+    x = ca.SX.sym("x", fm.nx)
+    p = ca.SX.sym("p", fm.n_param)
+    q = fm.q_full(x, p)
+    ids = [j for j in range(1, model.njoints) if model.inertias[j].mass > 0]
+    links = ca.horzcat(
+        *(ck.joint_p[j] + ca.mtimes(ck.joint_R[j], ca.DM(model.inertias[j].lever)) for j in ids)
+    )
+    soles = sole_points(robot)
+    local = shrunk_sole_points(robot, margin_m)
+    pts = []
+    for fi, name in enumerate(soles.foot_names):
+        pose = ck.body_pose(robot.config.feet[name].body)
+        pb, Rb = pose(ck.q)
+        for pt in local[soles.point_foot == fi]:
+            pts.append(pb + ca.mtimes(Rb, ca.DM(pt)))
+    opts = {"cse": True}
+    return ZmpModel(
+        n_points=len(local),
+        links=ca.Function("links", [x, p], [ca.substitute(links, ck.q, q)], opts),
+        soles=ca.Function("soles", [x, p], [ca.substitute(ca.horzcat(*pts), ck.q, q)], opts),
+        masses=np.array([model.inertias[j].mass for j in ids]),
+        fps=fps,
+        margin_m=margin_m,
+    )
+
+
+def _triplet_rows(zm: ZmpModel, nx: int, n_param: int) -> tuple[ca.Function, ...]:
+    """SX functions of one interior frame t from ``v = [x(t-1); x(t); x(t+1); lambda(t)]``
+    and ``p(t-1), p(t), p(t+1)``: its ``ROWS`` rows, their Jacobian in v and the Hessian in
+    v of ``mult . rows``."""
+    xs = [ca.SX.sym(f"x{k}", nx) for k in range(3)]
+    ps = [ca.SX.sym(f"p{k}", n_param) for k in range(3)]
+    lam = ca.SX.sym("lam", zm.n_points)
+    L = [zm.links(x, p) for x, p in zip(xs, ps)]  # (3, n_links) each
+    m = ca.DM(zm.masses)
+    M = float(zm.masses.sum())
+    a = (L[0] - 2.0 * L[1] + L[2]) * zm.fps**2  # (3, n_links) link accelerations
+    fz = a[2, :] + GRAVITY_M_S2
+    num_x = ca.mtimes(fz * L[1][0, :] - L[1][2, :] * a[0, :], m)
+    num_y = ca.mtimes(fz * L[1][1, :] - L[1][2, :] * a[1, :], m)
+    a_c = ca.mtimes(a, m) / M  # (3,) COM acceleration
+    vert = M * (a_c[2] + GRAVITY_M_S2)
+    st = zm.soles(xs[1], ps[1])  # (3, P)
+    rows = ca.vertcat(num_x - vert * ca.mtimes(st[0, :], lam),
+                      num_y - vert * ca.mtimes(st[1, :], lam),
+                      a_c[2] + GRAVITY_M_S2, a_c[0], a_c[1], ca.sum1(lam))  # fmt: skip
+    v = ca.vertcat(*xs, lam)
+    mult = ca.SX.sym("mult", ROWS)
+    args = [v, *ps]
+    opts = {"cse": True}
+    return (
+        ca.Function("zmp_rows", args, [rows], opts),
+        ca.Function("zmp_jac", args, [ca.densify(ca.jacobian(rows, v))], opts),
+        ca.Function("zmp_hess", [*args, mult], [ca.densify(ca.hessian(ca.dot(mult, rows), v)[0])],
+                    opts),
+    )  # fmt: skip
+
+
+def _selection(w: int, nx: int, n_p: int) -> ca.DM:
+    """Sparse E ((W-2)(3 nx + P), W nx + W P): row block t - 1 picks ``v`` of interior frame
+    t from the window's variables ``[vec(X); vec(Lam)]``."""
+    import scipy.sparse as sp
+
+    nv = 3 * nx + n_p
+    rows, cols = [], []
+    for t in range(1, w - 1):
+        base = (t - 1) * nv
+        rows += range(base, base + 3 * nx)
+        cols += range((t - 1) * nx, (t + 2) * nx)
+        rows += range(base + 3 * nx, base + nv)
+        cols += range(w * nx + t * n_p, w * nx + (t + 1) * n_p)
+    m = sp.csc_matrix(
+        (np.ones(len(rows)), (rows, cols)), shape=((w - 2) * nv, w * nx + w * n_p)
+    )
+    return ca.DM(ca.Sparsity(m.shape[0], m.shape[1], m.indptr, m.indices), m.data)
+
+
+def zmp_rows(zm: ZmpModel, X: Any, P: Any, Lam: Any, mult: Any) -> tuple[Any, Any, Any]:
+    """``(rows, Jacobian, Hessian of mult . rows)`` in the window variables ``[vec(X);
+    vec(Lam)]`` of X (nx, W), P (n_param, W), Lam (P, W): the ``ROWS`` rows of each
+    interior frame t = 1 .. W - 2 (frame after frame). Each is one mapped per-frame SX
+    function, placed by a constant selection matrix (three neighbouring frames each)."""
+    nx, w = X.shape
+    n_param = P.shape[0]
+    f_rows, f_jac, f_hess = _triplet_rows(zm, nx, n_param)
+    E = _selection(w, nx, zm.n_points)
+    V = ca.reshape(ca.mtimes(E, ca.vertcat(ca.vec(X), ca.vec(Lam))), 3 * nx + zm.n_points, w - 2)
+    Ps = [P[:, k : k + w - 2] for k in range(3)]
+    n = w - 2
+    R = f_rows.map(n)(V, *Ps)
+    J = f_jac.map(n)(V, *Ps)  # (ROWS, nv n)
+    H = f_hess.map(n)(V, *Ps, ca.reshape(mult, ROWS, n))  # (nv, nv n)
+    from stages.retarget.solver.ipopt import _blockdiag
+
+    nv = 3 * nx + zm.n_points
+    Jg = ca.mtimes(_blockdiag(J, nv), E)
+    Hg = ca.mtimes(E.T, ca.mtimes(_blockdiag(H, nv), E))
+    return ca.vec(R), Jg, Hg
+
+
+def bounds(support: np.ndarray, held: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds of the rows of ``zmp_rows`` for a window: ``support`` (W, P)
+    sole points in contact, ``held`` (W,) frames held at their values."""
+    w = len(support)
+    lo = np.full((max(w - 2, 0), ROWS), -np.inf)
+    hi = np.full((max(w - 2, 0), ROWS), np.inf)
+    for t in range(1, w - 1):
+        if held[t - 1 : t + 2].all():
+            continue
+        r = t - 1
+        if support[t].any():
+            lo[r, 0:2] = hi[r, 0:2] = 0.0
+            lo[r, 2] = 0.0
+            lo[r, 5] = hi[r, 5] = 1.0
+        else:
+            lo[r, 2:5] = hi[r, 2:5] = 0.0
+    return lo.ravel(), hi.ravel()
+
+
+def support_schedule(robot: Any, contacts: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+    """(T, P) bool: the sole points in contact by a heel/toe stance schedule."""
+    return schedule_points(robot, sole_points(robot), contacts, names, "stance schedule")[1]
+
+
+# --------------------------------------------------------------------------- violation
+def point_mass_zmp(zm: ZmpModel, X: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Numeric ``(zmp (W, 2), com acceleration (W, 3), shrunk soles (W, P, 3))`` of X (W, nx);
+    the ZMP and acceleration are NaN on the first and last frame."""
+    w = len(X)
+    L = np.asarray(zm.links.map(w)(X.T, P.T)).reshape(3, w, -1).transpose(1, 2, 0)  # (W, L, 3)
+    S = np.asarray(zm.soles.map(w)(X.T, P.T)).reshape(3, w, -1).transpose(1, 2, 0)
+    zmp = np.full((w, 2), np.nan)
+    acc = np.full((w, 3), np.nan)
+    if w >= 3:
+        a = (L[:-2] - 2.0 * L[1:-1] + L[2:]) * zm.fps**2  # (W-2, L, 3)
+        fz = (a[..., 2] + GRAVITY_M_S2) * zm.masses
+        p = L[1:-1]
+        tot = fz.sum(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for k in range(2):
+                num = (fz * p[..., k] - zm.masses * p[..., 2] * a[..., k]).sum(axis=1)
+                zmp[1:-1, k] = num / tot
+        acc[1:-1] = np.einsum("tlk,l->tk", a, zm.masses) / zm.masses.sum()
+    return zmp, acc, S
+
+
+def violation(zm: ZmpModel, X: np.ndarray, P: np.ndarray, support: np.ndarray) -> np.ndarray:
+    """(W,) per frame: the ZMP's distance outside the hull of the shrunk sole points in
+    contact (m), or in flight the COM acceleration's distance from (0, 0, -g) x dt^2 (m of
+    deviation per frame)."""
+    zmp, acc, S = point_mass_zmp(zm, X, P)
+    out = np.zeros(len(X))
+    for t in range(1, len(X) - 1):
+        on = support[t]
+        if on.any():
+            dz = acc[t, 2] + GRAVITY_M_S2
+            if dz < 0:  # the floor would have to pull
+                out[t] = -dz / zm.fps**2
+            else:
+                out[t] = distance_outside_polygon(zmp[t], convex_hull(S[t, on, :2]))
+        else:
+            out[t] = np.linalg.norm(acc[t] - [0.0, 0.0, -GRAVITY_M_S2]) / zm.fps**2
+    return out

@@ -12,8 +12,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stages.retarget.frame_model import frame_model, param_layout
-from stages.retarget.solver.zmp import build_zmp_model, point_mass_zmp, shrunk_sole_points
+from stages.retarget.solver.zmp import (
+    build_zmp_model,
+    frame_variables,
+    point_mass_zmp,
+    shrunk_sole_points,
+)
 from stages.robot import load_robot
 from stages.robot.dynamics import GRAVITY_M_S2, inverse_dynamics, sole_points
 from stages.validate.placement import standing_trajectory
@@ -24,16 +28,6 @@ FPS = 50.0
 @pytest.fixture(scope="module", params=["unitree_g1", "qinglong"])
 def robot(request):
     return load_robot(request.param)
-
-
-def frame_variables(robot, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(X (T, nx), P (T, n_param)) of qpos: the reference quaternion is the base's own, w = 0."""
-    fm = frame_model(robot)
-    lay = param_layout(len(robot.keypoint_names))
-    P = np.zeros((len(qpos), fm.n_param))
-    P[:, lay["q_ref"]] = qpos[:, 3:7]
-    X = np.concatenate([qpos[:, :3], np.zeros((len(qpos), 3)), qpos[:, 7:]], axis=1)
-    return X, P
 
 
 def test_static_and_accelerating_zmp_are_analytic(robot):
@@ -65,3 +59,37 @@ def test_sole_points_shrink_by_the_margin(robot):
         sel = soles.point_foot == fi
         span = np.ptp(soles.local_m[sel, :2], axis=0)
         np.testing.assert_allclose(np.ptp(shrunk[sel, :2], axis=0), span - 0.04, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_stage_with_zmp_keeps_the_zmp_in_the_support_polygon(tmp_path):
+    """``retarget`` with ``dynamics: zmp`` on one second of CMU 01_01 (walking onto a
+    box): the dynamics stage's exact ZMP of the output stays in the support polygon."""
+    import json
+    from pathlib import Path
+
+    from runner.stage import Inputs
+    from stages.ingest.stage import IngestStage
+    from stages.motion import load_motion, save_motion
+    from stages.retarget.stage import RetargetStage
+
+    root = Path(__file__).resolve().parents[1]
+    src = tmp_path / "in"
+    IngestStage().run(Inputs(item="c", paths={"c": root / "datasets/cmu/bvh/01_01.bvh"}, root=root),
+                      IngestStage.Params(drop_tpose=True), src)  # fmt: skip
+    m = load_motion(src)
+    n = int(m.fps)  # one second
+    save_motion(m.replace(root_pos=m.root_pos[:n], rotations=m.rotations[:n]), src)
+    out = {}
+    for mode in ("none", "zmp"):
+        out[mode] = tmp_path / mode
+        out[mode].mkdir()
+        params = RetargetStage.Params(robot="qinglong", dynamics=mode,
+                                      solver="ipopt" if mode == "zmp" else "banded")  # fmt: skip
+        RetargetStage().run(Inputs(item="c", paths={"c": src}, root=root), params, out[mode])
+    zmp = json.loads((out["zmp"] / "metrics.json").read_text())
+    none = json.loads((out["none"] / "metrics.json").read_text())
+    assert zmp["converged"] and zmp["max_violation"]["zmp_m"] <= 1e-3
+    assert none["zmp_outside_pct"] > 5.0  # the kinematic retarget leaves the polygon
+    assert zmp["zmp_outside_pct"] <= 1.0
+    assert zmp["keypoint_err_mean_m"] <= none["keypoint_err_mean_m"] + 0.015

@@ -210,6 +210,19 @@ def support_schedule(robot: Any, contacts: np.ndarray, names: tuple[str, ...]) -
 
 
 # --------------------------------------------------------------------------- violation
+def frame_variables(robot: Any, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(X (T, nx), P (T, n_param))`` of a trajectory's qpos for the family's functions:
+    the reference quaternion is the base's own, ``w = 0`` (targets and weights unused)."""
+    from stages.retarget.frame_model import frame_model, param_layout
+
+    fm = frame_model(robot)
+    P = np.zeros((len(qpos), fm.n_param))
+    P[:, param_layout(len(robot.keypoint_names))["q_ref"]] = qpos[:, 3:7]
+    X = np.concatenate([qpos[:, :3], np.zeros((len(qpos), 3)), qpos[:, 7:]], axis=1)
+    return X, P
+
+
+
 def point_mass_zmp(zm: ZmpModel, X: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, ...]:
     """Numeric ``(zmp (W, 2), com acceleration (W, 3), shrunk soles (W, P, 3))`` of X (W, nx);
     the ZMP and acceleration are NaN on the first and last frame."""

@@ -125,7 +125,10 @@ def build_window_solver(
         n_lambda = zm.n_points * w
         n_zmp = ROWS * (w - 2)
         lam_z = ca.MX.sym("lam_z", n_zmp)
-        Z, JZ, HZ = zmp_rows(zm, X, P, Lam, lam_z)
+        zr = zmp_rows(zm, X, P, Lam, lam_z)
+        Z, E = zr.rows, zr.select
+        JZ = ca.mtimes(_blockdiag(zr.jac, zr.nv), E)
+        HZ = ca.mtimes(E.T, ca.mtimes(_blockdiag(zr.hess, zr.nv), E))
         jac_g = ca.vertcat(ca.horzcat(jac_g, ca.MX(jac_g.shape[0], n_lambda)), JZ)
         g = ca.vertcat(g, Z)
         H = ca.diagcat(H, ca.MX(n_lambda, n_lambda))

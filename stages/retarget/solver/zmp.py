@@ -162,27 +162,35 @@ def _selection(w: int, nx: int, n_p: int) -> ca.DM:
     return ca.DM(ca.Sparsity(m.shape[0], m.shape[1], m.indptr, m.indices), m.data)
 
 
-def zmp_rows(zm: ZmpModel, X: Any, P: Any, Lam: Any, mult: Any) -> tuple[Any, Any, Any]:
-    """``(rows, Jacobian, Hessian of mult . rows)`` in the window variables ``[vec(X);
-    vec(Lam)]`` of X (nx, W), P (n_param, W), Lam (P, W): the ``ROWS`` rows of each
-    interior frame t = 1 .. W - 2 (frame after frame). Each is one mapped per-frame SX
-    function, placed by a constant selection matrix (three neighbouring frames each)."""
-    nx, w = X.shape
-    n_param = P.shape[0]
-    f_rows, f_jac, f_hess = _triplet_rows(zm, nx, n_param)
-    E = _selection(w, nx, zm.n_points)
-    V = ca.reshape(ca.mtimes(E, ca.vertcat(ca.vec(X), ca.vec(Lam))), 3 * nx + zm.n_points, w - 2)
-    Ps = [P[:, k : k + w - 2] for k in range(3)]
-    n = w - 2
-    R = f_rows.map(n)(V, *Ps)
-    J = f_jac.map(n)(V, *Ps)  # (ROWS, nv n)
-    H = f_hess.map(n)(V, *Ps, ca.reshape(mult, ROWS, n))  # (nv, nv n)
-    from stages.retarget.solver.ipopt import _blockdiag
+class ZmpRows(NamedTuple):
+    """The family's rows over a window and their per-frame derivative blocks."""
 
+    rows: Any  # (ROWS (W - 2),) frame after frame
+    jac: Any  # (ROWS, nv (W - 2)): the Jacobian block of each interior frame in its v
+    hess: Any  # (nv, nv (W - 2)): the Hessian block of mult . rows of each frame in its v
+    select: ca.DM  # E: the v of every interior frame from [vec(X); vec(Lam)] (``_selection``)
+    nv: int  # 3 nx + P
+
+
+def zmp_rows(zm: ZmpModel, X: Any, P: Any, Lam: Any, mult: Any) -> ZmpRows:
+    """The ``ROWS`` rows of each interior frame t = 1 .. W - 2 of the window variables
+    X (nx, W), parameters P (n_param, W), weights Lam (P, W), and their derivative blocks
+    (Hessian of ``mult . rows``): one mapped SX function of three neighbouring frames each;
+    the global Jacobian is ``blockdiag(jac) E``, the Hessian ``E^T blockdiag(hess) E``."""
+    nx, w = X.shape
+    f_rows, f_jac, f_hess = _triplet_rows(zm, nx, P.shape[0])
+    E = _selection(w, nx, zm.n_points)
     nv = 3 * nx + zm.n_points
-    Jg = ca.mtimes(_blockdiag(J, nv), E)
-    Hg = ca.mtimes(E.T, ca.mtimes(_blockdiag(H, nv), E))
-    return ca.vec(R), Jg, Hg
+    n = w - 2
+    V = ca.reshape(ca.mtimes(E, ca.vertcat(ca.vec(X), ca.vec(Lam))), nv, n)
+    Ps = [P[:, k : k + n] for k in range(3)]
+    return ZmpRows(
+        ca.vec(f_rows.map(n)(V, *Ps)),
+        f_jac.map(n)(V, *Ps),
+        f_hess.map(n)(V, *Ps, ca.reshape(mult, ROWS, n)),
+        E,
+        nv,
+    )
 
 
 def bounds(support: np.ndarray, held: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

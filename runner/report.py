@@ -21,6 +21,7 @@ from __future__ import annotations
 import html
 import importlib
 import importlib.metadata
+import importlib.util
 import json
 import os
 import re
@@ -248,11 +249,9 @@ def write_atomic(path: Path, text: str) -> None:
 def load_extensions() -> list[tuple[str, Any]]:
     """Every report extension: the built-in package's ``REPORT`` list, then entry points."""
     names: list[tuple[str, str]] = []
-    try:
+    if importlib.util.find_spec(BUILTIN_PACKAGE) is not None:  # absent when the engine runs alone
         package = importlib.import_module(BUILTIN_PACKAGE)
         names += [(n, n) for n in getattr(package, "REPORT", ())]
-    except ImportError:
-        pass
     for ep in importlib.metadata.entry_points(group=EXTENSION_GROUP):
         names.append((ep.name, ep.value))
     out = []

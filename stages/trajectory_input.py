@@ -24,8 +24,9 @@ def robot_dependencies(robot_param: str, root: Path) -> list[Path]:
 
 def trajectory_for_robot(
     inputs: Inputs, robot_param: str, stage: str
-) -> tuple[Any, Any, list[str]]:
-    """``(trajectory in the robot's joint order, robot, joints missing from the trajectory)``."""
+) -> tuple[Any, Any, list[str], Path]:
+    """``(trajectory in the robot's joint order, robot, joints missing from the trajectory,
+    the trajectory file)``."""
     from runner.errors import StageError
     from stages.robot import load_robot
     from stages.trajectory import TRAJECTORY_FILE, conform_to_robot, load_trajectory
@@ -43,4 +44,4 @@ def trajectory_for_robot(
         raise StageError(f"{path}: the trajectory names no robot; set params.robot (e.g. qinglong)")
     robot = load_robot(robot_ref, inputs.root)
     traj, missing = conform_to_robot(traj, robot, path)
-    return traj, robot, missing
+    return traj, robot, missing, path

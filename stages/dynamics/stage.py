@@ -41,36 +41,19 @@ class DynamicsStage(Stage):
 
     @classmethod
     def depends_on(cls, params: DynamicsParams, root: Path) -> list[Path]:
-        from stages.robot.config import find_robot_yaml, robots_dir
+        from stages.trajectory_input import robot_dependencies
 
-        if params.robot:
-            return [find_robot_yaml(params.robot, root).parent]
-        return [robots_dir()]  # the robot is named inside the trajectory: hash them all
+        return robot_dependencies(params.robot, root)
 
     def run(self, inputs: Inputs, params: DynamicsParams, out_dir: Path) -> None:
         import numpy as np
 
         from runner.errors import StageError
         from stages.metrics_json import write_metrics
-        from stages.robot import load_robot
         from stages.robot.dynamics import dynamics_metrics, inverse_dynamics
-        from stages.trajectory import TRAJECTORY_FILE, conform_to_robot, load_trajectory
+        from stages.trajectory_input import trajectory_for_robot
 
-        src = inputs.path
-        path = src / TRAJECTORY_FILE if src.is_dir() else src
-        if not path.is_file():
-            raise StageError(
-                f"{path}: no {TRAJECTORY_FILE}; give dynamics a stage that writes robot"
-                " trajectories (retarget, keyframes, a JointState ingest) as its input"
-            )
-        traj = load_trajectory(path)
-        robot_ref = params.robot or traj.robot
-        if not robot_ref:
-            raise StageError(
-                f"{path}: the trajectory names no robot; set params.robot (e.g. qinglong)"
-            )
-        robot = load_robot(robot_ref, inputs.root)
-        traj, missing = conform_to_robot(traj, robot, path)
+        traj, robot, missing, path = trajectory_for_robot(inputs, params.robot, self.name)
         if traj.n_frames < 3:
             raise StageError(f"{path}: {traj.n_frames} frames; dynamics needs at least 3")
         schedule = (traj.contacts, traj.foot_names) if traj.contacts is not None else None

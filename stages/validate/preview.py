@@ -53,7 +53,7 @@ class PreviewStage(Stage):
         from stages.trajectory_input import trajectory_for_robot
         from stages.validate.render import FrameRenderer, egl_available
 
-        traj, robot, _ = trajectory_for_robot(inputs, params.robot, self.name)
+        traj, robot, _, _ = trajectory_for_robot(inputs, params.robot, self.name)
         why = egl_available()
         if why is not None:
             raise StageError(

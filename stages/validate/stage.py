@@ -83,11 +83,9 @@ class ValidateStage(Stage):
 
     @classmethod
     def depends_on(cls, params: ValidateParams, root: Path) -> list[Path]:
-        from stages.robot.config import find_robot_yaml, robots_dir
+        from stages.trajectory_input import robot_dependencies
 
-        if params.robot:
-            return [find_robot_yaml(params.robot, root).parent]
-        return [robots_dir()]  # the robot is named inside the trajectory: hash them all
+        return robot_dependencies(params.robot, root)
 
     def run(self, inputs: Inputs, params: ValidateParams, out_dir: Path) -> None:
         import dataclasses
@@ -96,28 +94,13 @@ class ValidateStage(Stage):
 
         from runner.errors import StageError
         from stages.metrics_json import write_metrics
-        from stages.robot import load_robot
-        from stages.trajectory import TRAJECTORY_FILE, conform_to_robot, load_trajectory
+        from stages.trajectory_input import trajectory_for_robot
         from stages.validate.gains import validation_gains
         from stages.validate.metrics import compute_metrics
         from stages.validate.reference import sample_reference
         from stages.validate.sim import SimModelError, build_model, simulate
 
-        src = inputs.path
-        path = src / TRAJECTORY_FILE if src.is_dir() else src
-        if not path.is_file():
-            raise StageError(
-                f"{path}: no {TRAJECTORY_FILE}; give validate a stage that writes robot"
-                " trajectories (retarget, keyframes, a JointState ingest) as its input"
-            )
-        traj = load_trajectory(path)
-        robot_ref = params.robot or traj.robot
-        if not robot_ref:
-            raise StageError(
-                f"{path}: the trajectory names no robot; set params.robot (e.g. qinglong)"
-            )
-        robot = load_robot(robot_ref, inputs.root)
-        traj, missing = conform_to_robot(traj, robot, path)
+        traj, robot, missing, path = trajectory_for_robot(inputs, params.robot, self.name)
 
         from stages.validate.placement import floor_base_height_m
 

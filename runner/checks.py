@@ -10,8 +10,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from runner.spec import closest
-from runner.stage import ParamProblem
+from runner.errors import ParamProblem, closest
 
 
 def missing_files(params: Any, root: Path, *names: str) -> list[ParamProblem]:

@@ -154,7 +154,7 @@ def _session(args: argparse.Namespace):
 
 
 def _check_stage_names(session, names: list[str], flag: str) -> None:
-    from runner.spec import suggest
+    from runner.errors import suggest
 
     for name in names:
         if name not in session.pipe.stages:
@@ -275,7 +275,7 @@ def cmd_status(args: argparse.Namespace) -> int:
     if args.why:
         match = [r for r in rows if r.task.id == args.why]
         if not match:
-            from runner.spec import suggest
+            from runner.errors import suggest
 
             raise RunnerError(
                 f"--why {args.why}: no such task{suggest(args.why, [r.task.id for r in rows])}"

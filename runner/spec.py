@@ -6,7 +6,6 @@ expected and, for misspelt names, the closest valid ones.
 
 from __future__ import annotations
 
-import difflib
 import fnmatch
 import glob
 import os
@@ -18,7 +17,7 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
-from runner.errors import SpecError
+from runner.errors import SpecError, suggest
 from runner.plugins import Registry
 from runner.stage import Params, Stage
 from runner.yamlpos import KeyPath, line_of, load_with_lines
@@ -98,20 +97,6 @@ class Pipeline:
 
     def error(self, path: KeyPath, message: str) -> SpecError:
         return SpecError(f"{self.where(path)}: {'.'.join(path)}: {message}")
-
-
-def closest(name: str, choices: list[str] | tuple[str, ...]) -> str | None:
-    """The choice closest to a misspelt ``name``, or None when none is close."""
-    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
-    return close[0] if close else None
-
-
-def suggest(name: str, choices: list[str] | tuple[str, ...]) -> str:
-    """`` did you mean 'x'?`` for the closest choice, else the list of valid choices."""
-    close = closest(name, choices)
-    if close:
-        return f", did you mean {close!r}?"
-    return f" (valid: {', '.join(sorted(choices)) or 'none'})"
 
 
 def parse_override(text: str) -> tuple[KeyPath, Any]:

@@ -17,11 +17,11 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar
 
 from pydantic import BaseModel, ConfigDict
 
-from runner.errors import StageError
+from runner.errors import ParamProblem, StageError
 
 
 class Params(BaseModel):
@@ -32,13 +32,6 @@ class Params(BaseModel):
 
 class NoParams(Params):
     """Params schema of a stage that takes none."""
-
-
-class ParamProblem(NamedTuple):
-    """A param ``Stage.check`` found wrong before any task ran."""
-
-    param: str  # the param's name (dotted for a nested key)
-    message: str  # what is wrong and the fix, e.g. "no such file ..., did you mean ...?"
 
 
 @dataclass(frozen=True)
@@ -86,6 +79,10 @@ class Stage(ABC):
             every segment); False (the default) runs one task per input item.
         outputs: the files a task writes, for the docs and ``runner plugins``.
         libraries: distributions whose versions are part of the cache key.
+        file_params: names of params whose string value is a path (relative to the
+            pipeline file's folder) to a file the outputs depend on: the default ``check``
+            reports it when it names nothing, the default ``depends_on`` hashes it into
+            the cache key. Params left empty or given inline (not a string) are skipped.
     """
 
     name: ClassVar[str]
@@ -94,6 +91,7 @@ class Stage(ABC):
     gather: ClassVar[bool] = False
     outputs: ClassVar[tuple[str, ...]] = ()
     libraries: ClassVar[tuple[str, ...]] = ("numpy",)
+    file_params: ClassVar[tuple[str, ...]] = ()
 
     @abstractmethod
     def run(self, inputs: Inputs, params: Any, out_dir: Path) -> None:
@@ -115,18 +113,22 @@ class Stage(ABC):
         ... that does not exist (``root`` is the pipeline file's folder), so that a typo
         stops the run before any task ran and wrote outputs. ``runner.checks.missing_files``
         checks path params with "did you mean"; domain helpers (e.g. a robot resolver) do
-        the rest. Defaults to none.
+        the rest. Defaults to the ``file_params`` that name nothing; an override that adds
+        problems of its own starts from ``super().check(params, root)``.
         """
-        return []
+        from runner.checks import missing_files
+
+        return missing_files(params, root, *cls.file_params)
 
     @classmethod
     def depends_on(cls, params: Any, root: Path) -> list[Path]:
         """Files or folders outside the inputs whose content the outputs depend on.
 
         Their content hashes enter the cache key, so editing e.g. a robot's config YAML
-        re-runs the stages that use it. Defaults to none.
+        re-runs the stages that use it. Defaults to the files the ``file_params`` name.
         """
-        return []
+        values = (getattr(params, name) for name in cls.file_params)
+        return [root / Path(v).expanduser() for v in values if isinstance(v, str) and v]
 
     @classmethod
     def item_depends_on(cls, params: Any, inputs: Inputs) -> list[Path]:

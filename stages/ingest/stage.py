@@ -44,26 +44,15 @@ class IngestStage(Stage):
     version = "1"
     Params = IngestParams
     outputs = ("motion.npz", "trajectory.npz")
+    file_params = ("asf", "mapping")  # the ASF skeleton and the mapping YAML, when files
     libraries = ("numpy", "mcap", "rosbags", "pyyaml")
 
     @classmethod
     def check(cls, params: IngestParams, root: Path) -> list[ParamProblem]:
         """The ASF and mapping files exist; the JointState robot is a robot."""
-        from runner.checks import missing_files
         from stages.robot.config import unknown_robots
 
-        files = missing_files(params, root, "asf", "mapping")
-        return files + unknown_robots(params, root, "robot")
-
-    @classmethod
-    def depends_on(cls, params: IngestParams, root: Path) -> list[Path]:
-        """The ASF skeleton and the mapping YAML, when given as files."""
-        deps = []
-        if params.asf:
-            deps.append(root / params.asf)
-        if isinstance(params.mapping, str):
-            deps.append(root / params.mapping)
-        return deps
+        return super().check(params, root) + unknown_robots(params, root, "robot")
 
     @classmethod
     def item_depends_on(cls, params: IngestParams, inputs: Inputs) -> list[Path]:

@@ -58,6 +58,7 @@ class KeyframesStage(Stage):
     version = "1"
     Params = KeyframesParams
     outputs = ("trajectory.npz", "keyframes.png")
+    file_params = ("file",)
     libraries = ("numpy", "pin", "pyyaml", "matplotlib")
 
     @classmethod
@@ -69,10 +70,9 @@ class KeyframesStage(Stage):
     @classmethod
     def check(cls, params: KeyframesParams, root: Path) -> list[ParamProblem]:
         """The key file exists and the robot (the param, else the file's) is a robot."""
-        from runner.checks import missing_files
         from stages.robot.config import RobotConfigError, find_robot_yaml
 
-        problems = missing_files(params, root, "file")
+        problems = super().check(params, root)
         robot = _robot_named(params, root)
         if not problems and robot:
             try:
@@ -85,7 +85,7 @@ class KeyframesStage(Stage):
     @classmethod
     def depends_on(cls, params: KeyframesParams, root: Path) -> list[Path]:
         """The keyframe YAML and the robot's folder (its limits and feet shape the result)."""
-        deps = [root / params.file] if params.file else []
+        deps = super().depends_on(params, root)
         robot = _robot_named(params, root)
         if robot:
             from stages.robot.config import find_robot_yaml

@@ -32,7 +32,8 @@ def register(subparsers: Any) -> None:
         "frames", help="each joint's origin and axis (parent link, base frame); collision bounds"
     )
     frames.add_argument(
-        "name", help="robot name under robots/, a path to a robot.yaml, or a URDF (no robot.yaml yet)"
+        "name",
+        help="robot name under robots/, a path to a robot.yaml, or a URDF (no robot.yaml yet)",
     )
     frames.add_argument("--mjcf", type=Path, help="with a URDF: its MJCF, for collision bounds")
     frames.add_argument("--json", action="store_true", help="print one JSON object")

@@ -242,7 +242,7 @@ def find_robot_yaml(ref: str | Path, root: Path | None = None) -> Path:
     cand = robots_dir() / ref / "robot.yaml"
     if cand.is_file():
         return cand
-    from runner.spec import closest
+    from runner.errors import closest
 
     known = known_robots()
     close = closest(ref, known)

@@ -16,7 +16,7 @@ from pathlib import Path
 from pydantic import Field
 
 from runner.errors import StageError
-from runner.stage import Inputs, ParamProblem, Params, Stage
+from runner.stage import Inputs, Params, Stage
 
 
 class ScoreParams(Params):
@@ -37,17 +37,8 @@ class ScoreSegmentsStage(Stage):
     Params = ScoreParams
     gather = True
     outputs = ("scores.csv", "matches.csv", "scores.json")
+    file_params = ("labels",)
     libraries = ("numpy", "scipy")
-
-    @classmethod
-    def check(cls, params: ScoreParams, root: Path) -> list[ParamProblem]:
-        from runner.checks import missing_files
-
-        return missing_files(params, root, "labels")
-
-    @classmethod
-    def depends_on(cls, params: ScoreParams, root: Path) -> list[Path]:
-        return [root / params.labels]
 
     def run(self, inputs: Inputs, params: ScoreParams, out_dir: Path) -> None:
         from stages.labels import detected_accuracy, item_spans, item_truth, match_cuts, read_labels

@@ -19,7 +19,7 @@ import warnings
 from pathlib import Path
 
 from runner.errors import StageError
-from runner.stage import Inputs, ParamProblem, Stage
+from runner.stage import Inputs, Stage
 from stages.segment.params import SegmentParams
 
 
@@ -30,17 +30,8 @@ class SegmentStage(Stage):
     version = "2"
     Params = SegmentParams
     outputs = ("segments.csv", "trace.csv", "segment.json", "segment.png")
+    file_params = ("labels",)
     libraries = ("numpy", "matplotlib")
-
-    @classmethod
-    def check(cls, params: SegmentParams, root: Path) -> list[ParamProblem]:
-        from runner.checks import missing_files
-
-        return missing_files(params, root, "labels")
-
-    @classmethod
-    def depends_on(cls, params: SegmentParams, root: Path) -> list[Path]:
-        return [root / params.labels] if params.labels else []
 
     def run(self, inputs: Inputs, params: SegmentParams, out_dir: Path) -> None:
         from stages.feature_matrix import FEATURES_FILE, load_feature_matrix

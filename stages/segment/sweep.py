@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, NamedTuple
 from pydantic import Field, ValidationError
 
 from runner.errors import StageError
-from runner.stage import Inputs, ParamProblem, Params, Stage
+from runner.stage import Inputs, Params, Stage
 from stages.segment.params import SegmentParams
 
 if TYPE_CHECKING:
@@ -55,17 +55,8 @@ class SegmentSweepStage(Stage):
     Params = SweepParams
     gather = True
     outputs = ("sweep.csv", "sweep_items.csv")
+    file_params = ("labels",)
     libraries = ("numpy", "scipy")
-
-    @classmethod
-    def check(cls, params: SweepParams, root: Path) -> list[ParamProblem]:
-        from runner.checks import missing_files
-
-        return missing_files(params, root, "labels")
-
-    @classmethod
-    def depends_on(cls, params: SweepParams, root: Path) -> list[Path]:
-        return [root / params.labels]
 
     def run(self, inputs: Inputs, params: SweepParams, out_dir: Path) -> None:
         from stages.feature_matrix import load_feature_matrix

@@ -18,7 +18,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from runner.stage import Inputs, ParamProblem, Params, Stage
+from runner.stage import Inputs, Params, Stage
 
 
 class SynthesizeParams(Params):
@@ -71,17 +71,8 @@ class SynthesizeStage(Stage):
     Params = SynthesizeParams
     gather = True
     outputs = ("motion.npz", "sources.csv", "metrics.json", "transitions.png")
+    file_params = ("labels",)
     libraries = ("numpy", "scipy", "matplotlib")
-
-    @classmethod
-    def check(cls, params: SynthesizeParams, root: Path) -> list[ParamProblem]:
-        from runner.checks import missing_files
-
-        return missing_files(params, root, "labels")
-
-    @classmethod
-    def depends_on(cls, params: SynthesizeParams, root: Path) -> list[Path]:
-        return [root / params.labels] if params.labels else []
 
     def run(self, inputs: Inputs, params: SynthesizeParams, out_dir: Path) -> None:
         from stages.synthesis.run import synthesize

@@ -9,7 +9,22 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from runner.stage import Inputs
+from runner.stage import Inputs, ParamProblem, Stage
+
+
+class TrajectoryStage(Stage):
+    """Base of the stages above: the ``robot`` param is checked when the pipeline loads and
+    the robot folders it may name are hashed into the cache key."""
+
+    @classmethod
+    def check(cls, params: Any, root: Path) -> list[ParamProblem]:
+        from stages.robot.config import unknown_robots
+
+        return super().check(params, root) + unknown_robots(params, root, "robot")
+
+    @classmethod
+    def depends_on(cls, params: Any, root: Path) -> list[Path]:
+        return super().depends_on(params, root) + robot_dependencies(params.robot, root)
 
 
 def robot_dependencies(robot_param: str, root: Path) -> list[Path]:

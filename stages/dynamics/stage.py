@@ -13,7 +13,8 @@ from pathlib import Path
 
 from pydantic import Field
 
-from runner.stage import Inputs, ParamProblem, Params, Stage
+from runner.stage import Inputs, Params
+from stages.trajectory_input import TrajectoryStage
 
 
 class DynamicsParams(Params):
@@ -24,7 +25,7 @@ class DynamicsParams(Params):
     plots: bool = True
 
 
-class DynamicsStage(Stage):
+class DynamicsStage(TrajectoryStage):
     """RNEA + a contact-force QP per frame: the residual base wrench, ZMP, joint torques."""
 
     name = "dynamics"
@@ -32,18 +33,6 @@ class DynamicsStage(Stage):
     Params = DynamicsParams
     outputs = ("metrics.json", "dynamics.npz", "dynamics.png")
     libraries = ("numpy", "pin", "proxsuite", "matplotlib", "pyyaml")
-
-    @classmethod
-    def check(cls, params: DynamicsParams, root: Path) -> list[ParamProblem]:
-        from stages.robot.config import unknown_robots
-
-        return unknown_robots(params, root, "robot")
-
-    @classmethod
-    def depends_on(cls, params: DynamicsParams, root: Path) -> list[Path]:
-        from stages.trajectory_input import robot_dependencies
-
-        return robot_dependencies(params.robot, root)
 
     def run(self, inputs: Inputs, params: DynamicsParams, out_dir: Path) -> None:
         import numpy as np

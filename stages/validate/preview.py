@@ -14,7 +14,8 @@ from pathlib import Path
 
 from pydantic import Field
 
-from runner.stage import Inputs, ParamProblem, Params, Stage
+from runner.stage import Inputs, Params
+from stages.trajectory_input import TrajectoryStage
 
 
 class PreviewParams(Params):
@@ -26,25 +27,13 @@ class PreviewParams(Params):
     height: int = Field(default=240, ge=64, le=640)
 
 
-class PreviewStage(Stage):
+class PreviewStage(TrajectoryStage):
     """Render a few frames of a trajectory, kinematically, into one strip."""
 
     name = "preview"
     Params = PreviewParams
     outputs = ("preview.png",)
     libraries = ("numpy", "mujoco", "pin", "matplotlib", "pyyaml")
-
-    @classmethod
-    def check(cls, params: PreviewParams, root: Path) -> list[ParamProblem]:
-        from stages.robot.config import unknown_robots
-
-        return unknown_robots(params, root, "robot")
-
-    @classmethod
-    def depends_on(cls, params: PreviewParams, root: Path) -> list[Path]:
-        from stages.trajectory_input import robot_dependencies
-
-        return robot_dependencies(params.robot, root)
 
     def run(self, inputs: Inputs, params: PreviewParams, out_dir: Path) -> None:
         import numpy as np

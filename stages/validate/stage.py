@@ -15,7 +15,8 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from runner.stage import Inputs, ParamProblem, Params, Stage
+from runner.stage import Inputs, Params
+from stages.trajectory_input import TrajectoryStage
 
 
 class ValidateParams(Params):
@@ -58,7 +59,7 @@ class ValidateParams(Params):
         return self
 
 
-class ValidateStage(Stage):
+class ValidateStage(TrajectoryStage):
     """Track the trajectory with joint PD in MuJoCo (free / assisted / fixed base)."""
 
     name = "validate"
@@ -74,18 +75,6 @@ class ValidateStage(Stage):
         "contact_sheet.png",
     )
     libraries = ("numpy", "scipy", "mujoco", "pin", "matplotlib", "imageio-ffmpeg", "pyyaml")
-
-    @classmethod
-    def check(cls, params: ValidateParams, root: Path) -> list[ParamProblem]:
-        from stages.robot.config import unknown_robots
-
-        return unknown_robots(params, root, "robot")
-
-    @classmethod
-    def depends_on(cls, params: ValidateParams, root: Path) -> list[Path]:
-        from stages.trajectory_input import robot_dependencies
-
-        return robot_dependencies(params.robot, root)
 
     def run(self, inputs: Inputs, params: ValidateParams, out_dir: Path) -> None:
         import dataclasses

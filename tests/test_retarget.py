@@ -407,19 +407,15 @@ def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
     ev = B._evaluate(fm, X, P)
     tm = B._terms(X, ev, pr, mu, o)
     assert all(int((pi > 0).sum()) > 0 for pi in tm.pi[:4])
-    G0, ab0, _ = B._base_system(ev, tm, pr, o)
-    G, ab = B._with_inequalities(G0, ab0, tuple(pi > 0 for pi in tm.pi), tm, ev, mu, pr, o)
+    band = B._Band(w, nx)
+    G0, _ = B._base_system(ev, tm, pr, o, band)
+    G = B._with_inequalities(G0, band, tuple(pi > 0 for pi in tm.pi), tm, ev, mu, pr, o)
     d = rng.normal(size=(w, nx))
     d[:2] = 0.0
     eps = 1e-6
     phi = [B._terms(Y, B._evaluate(fm, Y, P), pr, mu, o).phi for Y in (X + eps * d, X - eps * d)]
     assert (phi[0] - phi[1]) / (2 * eps) == pytest.approx(float(np.sum(G * d)), rel=1e-6)
-    n, u = w * nx, 2 * nx
-    M = np.zeros((n, n))
-    for r in range(u + 1):
-        j = np.arange(max(u - r, 0), n)
-        M[j - u + r, j] = ab[r, j]
-    M = np.triu(M) + np.triu(M, 1).T
+    M = band.dense()
     assert np.linalg.eigvalsh(M).min() > 0
 
 

@@ -22,8 +22,10 @@ Levenberg-Marquardt steps on the banded system:
   as ``mu e + rho e^2 / 2``.
 
 Each iteration is one evaluation of the fused compiled per-frame function over the window
-(``compiled.evaluate_full``), one band assembly (vectorised scatter with cached indices)
-and one banded Cholesky; a rejected step only re-factorises with more damping. The
+(``compiled.evaluate_full``), one band assembly (block writes through strided views of
+LAPACK's lower band storage, ``_Band``, into buffers allocated once per window) and one
+banded Cholesky (``dpbtrf`` in place); a rejected step only re-factorises with more
+damping. The
 iteration stops when every constraint is satisfied within ``tol_*`` and the merit no
 longer decreases by more than ``ftol`` relatively.
 """
@@ -35,7 +37,8 @@ from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg as sl
+from numpy.lib.stride_tricks import as_strided
+from scipy.linalg import lapack
 
 from stages.retarget.compiled import evaluate_full
 from stages.retarget.frame_model import FrameModel
@@ -56,7 +59,7 @@ class Options(NamedTuple):
     rho_bounds: float = 1e5
     tol_ground_m: float = 1e-3  # the stage lifts the base by what is left (solve.py)
     tol_stance_m: float = 1e-4  # per frame; the stance phases' slide is checked after the solve
-    tol_velocity_rad: float = 3e-4  # and at most 0.3 % of the smallest limit (solve_window)
+    tol_velocity_ratio: float = 3e-3  # of each joint's limit, as the velocity family measures it
     tol_bounds_rad: float = 1e-4
     ftol: float = 2e-3  # x sqrt(target rho / rho) while the penalties are soft
     rho_start: float = 1e-2  # first penalties = rho_* x rho_start
@@ -101,7 +104,7 @@ class Info(NamedTuple):
 
 class _Eval(NamedTuple):
     r: np.ndarray  # (W, nr)
-    H: np.ndarray  # (W, nx, nx) symmetric
+    H: np.ndarray  # (W, nx, nx) upper triangles of the symmetric Gauss-Newton blocks
     grad: np.ndarray  # (W, nx)
     g: np.ndarray  # (W, ng)
     Jg: np.ndarray  # (W, ng, nx)
@@ -111,30 +114,79 @@ class _Eval(NamedTuple):
 
 def _evaluate(fm: FrameModel, X: np.ndarray, P: np.ndarray) -> _Eval:
     r, H, grad, g, Jg, F, JF = evaluate_full(fm, X, P)
-    H = H + H.transpose(0, 2, 1)
-    d = np.arange(H.shape[1])
-    H[:, d, d] *= 0.5
     return _Eval(r[:, :, 0], H, grad[:, :, 0], g[:, :, 0], Jg, F[:, :, 0], JF)
 
 
-@lru_cache(maxsize=16)
-def _band_index(w: int, nx: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Flat indices into the (2 nx + 1, W nx) upper band storage of the three block kinds.
+class _Band:
+    """A symmetric (W nx)-square matrix of half-bandwidth u = 2 nx in LAPACK's upper band
+    storage, with views of its blocks (allocated once per window, refilled every iteration).
 
-    Returns (triu rows i, triu cols j, flat index of the diagonal blocks' upper triangles
-    (W, n_triu), flat index of the (t, t+1) blocks (W-1, nx*nx), flat index of the
-    diagonals of the (t, t+2) blocks (W-2, nx)) -- packed as a tuple of four arrays with
-    the triu indices stacked in the first.
+    ``cols[c, k]`` is entry (c - u + k, c): the C-ordered (W nx, u + 1) buffer is the
+    F-ordered (u + 1, W nx) array ``dpbtrf`` factorises in place. In that buffer entry
+    (r, c), r <= c, sits at ``c u + r + u``, so a block of the matrix is a plain strided
+    view:
+
+    * ``diag_blocks[t, j, i]`` is entry (t nx + i, t nx + j): frame t's diagonal block,
+      exact where i <= j. Its entries i > j alias band entries of the (t - 2, t) block, so
+      only lower-triangular blocks (zeros above) may be ADDED through it: the column-major
+      upper triangles the compiled functions return, as they are in memory;
+    * ``next_blocks[t, j, i]`` is entry (t nx + i, (t + 1) nx + j): the transposed (t, t + 1)
+      block;
+    * ``diag``, ``next_diag``, ``second_diag``: the diagonals of the (t, t), (t, t + 1) and
+      (t, t + 2) blocks, (W, nx), (W - 1, nx) and (W - 2, nx).
     """
-    n, u = w * nx, 2 * nx
-    iu, ju = np.triu_indices(nx)
-    t = np.arange(w)[:, None]
-    f0 = (u + iu - ju)[None, :] * n + t * nx + ju[None, :]
-    i1, j1 = np.divmod(np.arange(nx * nx), nx)
-    f1 = (u - nx + i1 - j1)[None, :] * n + (t[:-1] + 1) * nx + j1[None, :]
-    i2 = np.arange(nx)
-    f2 = (t[:-2] + 2) * nx + i2[None, :]  # row 0
-    return np.stack([iu, ju]), f0, f1, f2
+
+    def __init__(self, w: int, nx: int) -> None:
+        u = 2 * nx
+        self.w, self.nx = w, nx
+        self.buf = np.zeros(w * nx * (u + 1))
+        self.cols = self.buf.reshape(w * nx, u + 1)
+        e, frame = self.buf.itemsize, nx * (u + 1)  # frame: buffer length of nx columns
+        blocks, diags = (frame * e, u * e, e), (frame * e, (u + 1) * e)
+        view = lambda at, shape, strides: as_strided(self.buf[at:], shape, strides, writeable=True)  # noqa: E731
+        w1, w2 = max(w - 1, 0), max(w - 2, 0)
+        self.diag_blocks = view(u, (w, nx, nx), blocks)
+        self.next_blocks = view(nx * u + u, (w1, nx, nx), blocks)
+        self.diag = view(u, (w, nx), diags)
+        self.next_diag = view(nx * u + u, (w1, nx), diags)
+        self.second_diag = view(2 * frame, (w2, nx), diags)
+
+    def hold(self, k: int, f: int) -> None:
+        """Frames before ``k`` and from ``f`` on become identity rows with no coupling."""
+        nx, u = self.nx, 2 * self.nx
+        if k:
+            self.cols[: k * nx] = 0.0
+            c = np.arange(k * nx, min(k * nx + u, len(self.cols)))
+            reach = np.arange(u + 1)[None, :] < (u + k * nx - c)[:, None]  # rows < k nx
+            self.cols[c[0] : c[-1] + 1][reach] = 0.0
+            self.diag[:k] = 1.0
+        if f < self.w:
+            self.cols[f * nx :] = 0.0
+            self.diag[f:] = 1.0
+
+    def factor_solve(self, rhs: np.ndarray) -> np.ndarray | None:
+        """Solve (this matrix) x = rhs by banded Cholesky, destroying the band; None if the
+        matrix is not positive definite."""
+        c, info = lapack.dpbtrf(self.cols.T, lower=0, overwrite_ab=1)
+        if info != 0:
+            return None
+        x, info = lapack.dpbtrs(c, rhs.reshape(-1, 1), lower=0)
+        return x[:, 0] if info == 0 else None
+
+    def dense(self) -> np.ndarray:
+        """The full symmetric matrix (tests)."""
+        n, u = self.cols.shape[0], self.cols.shape[1] - 1
+        M = np.zeros((n, n))
+        for k in range(u + 1):
+            c = np.arange(max(u - k, 0), n)
+            M[c - u + k, c] = self.cols[c, k]
+        return np.triu(M) + np.triu(M, 1).T
+
+
+@lru_cache(maxsize=4)
+def _lower_mask(nx: int) -> np.ndarray:
+    """(nx, nx) 1.0 on and below the diagonal: a symmetric block as ``diag_blocks`` adds it."""
+    return np.tril(np.ones((nx, nx)))
 
 
 def _penalty(mu: np.ndarray, c: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
@@ -180,36 +232,23 @@ def _terms(X: np.ndarray, ev: _Eval, pr: Window, mu: Multipliers, o: Options) ->
     neg = lambda v: float(max(0.0, -v.min())) if v.size else 0.0  # noqa: E731
     viol = {
         "ground_m": neg(c[0][k:f]),
-        "velocity_rad": max(neg(c[1][k1:f]), neg(c[2][k1:f])),
+        "velocity_ratio": max(neg(c[1][k1:f] / pr.vmax), neg(c[2][k1:f] / pr.vmax)),
         "bounds_rad": max(neg(c[3][k:f]), neg(c[4][k:f])),
         "stance_m": float(np.abs(e[k1:f]).max()) if e[k1:f].size else 0.0,
     }
     return _Terms(phi, c, tuple(pis), pi_e, A, viol, local)
 
 
-def _base_system(ev: _Eval, tm: _Terms, pr: Window, o: Options) -> tuple[np.ndarray, ...]:
-    """Gradient (W, nx), band storage and damping scale (W, nx) of everything but the
-    inequality constraints: tracking (Gauss-Newton blocks), accelerations, stance."""
+def _base_system(
+    ev: _Eval, tm: _Terms, pr: Window, o: Options, band: _Band
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gradient (W, nx), damping scale (W, nx) and, written into ``band``, the matrix of
+    everything but the inequality constraints: tracking (Gauss-Newton blocks),
+    accelerations, stance."""
     w, nx = ev.grad.shape
     G = ev.grad.copy()
-    D0 = ev.H.copy()
-    D1 = np.zeros((max(w - 1, 0), nx, nx))
-    D2 = np.zeros((max(w - 2, 0), nx))
-    d0 = np.zeros((w, nx))
-    d1 = np.zeros((max(w - 1, 0), nx))
-    if w > 2:  # accelerations
-        sA = pr.s_acc * tm.A
-        G[:-2] += sA
-        G[1:-1] -= 2.0 * sA
-        G[2:] += sA
-        s2 = pr.s_acc**2
-        d0[:-2] += s2
-        d0[1:-1] += 4.0 * s2
-        d0[2:] += s2
-        d1[:-1] -= 2.0 * s2
-        d1[1:] -= 2.0 * s2
-        D2 += s2
-    scale = np.einsum("tii->ti", D0) + d0  # damping scale: curvature of the cost alone
+    D = ev.H.transpose(0, 2, 1).copy()  # the column-major upper triangles, as in memory
+    scale = np.einsum("tii->ti", D).copy()  # damping scale: curvature of the cost alone
     st = np.flatnonzero(pr.stance.any(axis=1)) if w > 1 else np.zeros(0, int)
     if st.size:  # stance: e = F(t+1) - F(t) on the masked rows
         pe = tm.pi_e[st][:, None, :]
@@ -218,47 +257,54 @@ def _base_system(ev: _Eval, tm: _Terms, pr: Window, o: Options) -> tuple[np.ndar
         G[st + 1] += (pe @ Jb)[:, 0]
         G[st] -= (pe @ Ja)[:, 0]
         rho = o.rho_stance
-        JaT = Ja.transpose(0, 2, 1)
-        D0[st] += rho * (JaT @ Ja)  # st is strictly increasing: no repeated index
-        D0[st + 1] += rho * (Jb.transpose(0, 2, 1) @ Jb)
-        D1[st] -= rho * (JaT @ Jb)
-    i = np.arange(nx)
-    D0[:, i, i] += d0
-    if w > 1:
-        D1[:, i, i] += d1
-    k = pr.n_fixed
-    if k:  # fixed leading frames: identity rows, zero gradient
-        G[:k] = 0.0
-        D0[:k] = np.eye(nx)
-        D1[:k] = 0.0
-        D2[:k] = 0.0
-        scale[:k] = 0.0
-    f = w - pr.n_fixed_tail
-    if f < w:  # fixed trailing frames: identity rows, no coupling into them
-        G[f:] = 0.0
-        D0[f:] = np.eye(nx)
-        D1[f - 1 :] = 0.0
-        D2[max(f - 2, 0) :] = 0.0
-        scale[f:] = 0.0
-    return G, _band(D0, D1, D2), scale
+        JbT = Jb.transpose(0, 2, 1)
+        low = rho * _lower_mask(nx)
+        D[st] += (Ja.transpose(0, 2, 1) @ Ja) * low  # st is strictly increasing
+        D[st + 1] += (JbT @ Jb) * low
+    band.buf[:] = 0.0
+    band.diag_blocks += D
+    if st.size:
+        band.next_blocks[st] -= rho * (JbT @ Ja)  # the (t, t + 1) block, transposed
+    if w > 2:  # accelerations
+        sA = pr.s_acc * tm.A
+        G[:-2] += sA
+        G[1:-1] -= 2.0 * sA
+        G[2:] += sA
+        s2 = pr.s_acc**2
+        d0 = np.zeros((w, nx))
+        d0[:-2] += s2
+        d0[1:-1] += 4.0 * s2
+        d0[2:] += s2
+        scale = scale + d0
+        band.diag += d0
+        band.next_diag[:-1] -= 2.0 * s2
+        band.next_diag[1:] -= 2.0 * s2
+        band.second_diag += s2
+    k, f = pr.n_fixed, w - pr.n_fixed_tail
+    G[:k] = 0.0  # held frames: identity rows, zero gradient
+    G[f:] = 0.0
+    scale[:k] = 0.0
+    scale[f:] = 0.0
+    band.hold(k, f)
+    return G, scale
 
 
 def _with_inequalities(
     G: np.ndarray,
-    ab: np.ndarray,
+    band: _Band,
     act: tuple[np.ndarray, ...],
     tm: _Terms,
     ev: _Eval,
     mu: Multipliers,
     pr: Window,
     o: Options,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Gradient and band with the quadratic model of the inequalities marked in ``act``:
-    ``(mu - rho (c + dc/dx dx))^2 / (2 rho)``, i.e. gradient ``-(mu - rho c) dc/dx`` and
-    curvature ``rho dc/dx^T dc/dx``."""
+) -> np.ndarray:
+    """Gradient, and in ``band`` (a copy of the base system) the matrix, with the quadratic
+    model of the inequalities marked in ``act``: ``(mu - rho (c + dc/dx dx))^2 / (2 rho)``,
+    i.e. gradient ``-(mu - rho c) dc/dx`` and curvature ``rho dc/dx^T dc/dx``."""
     w, nx = G.shape
-    u, k = 2 * nx, pr.n_fixed
-    G, ab = G.copy(), ab.copy()
+    k = pr.n_fixed
+    G = G.copy()
     q = [np.where(a, m - rho * c, 0.0) for m, c, rho, a in zip(mu[:5], tm.c, _rhos(o), act)]
     # Ground rows: dense per frame.
     ag = act[0].copy()
@@ -270,31 +316,27 @@ def _with_inequalities(
         Jg = ev.Jg[fr]
         G[fr] -= (q[0][fr, None, :] @ Jg)[:, 0]
         Ja = Jg * ag[fr][:, :, None]
-        blocks = o.rho_ground * (Ja.transpose(0, 2, 1) @ Ja)
-        ij, f0, _, _ = _band_index(w, nx)
-        ab.reshape(-1)[f0[fr]] += blocks[:, ij[0], ij[1]]
+        band.diag_blocks[fr] += (Ja.transpose(0, 2, 1) @ Ja) * (o.rho_ground * _lower_mask(nx))
     # Velocity limits (joints): c = vmax -+ (x[t+1] - x[t]).
     pv = q[1] - q[2]
     G[1:, 6:] += pv
     G[:-1, 6:] -= pv
     av = o.rho_velocity * (act[1].astype(float) + act[2])
-    diag = ab[u].reshape(w, nx)
-    off = ab[nx].reshape(w, nx)  # (t, i) - (t+1, i) entries sit in column t + 1
-    diag[1:, 6:] += av
-    diag[:-1, 6:] += av
-    off[1:, 6:] -= av
+    band.diag[1:, 6:] += av
+    band.diag[:-1, 6:] += av
+    band.next_diag[:, 6:] -= av
     # Bounds.
     G += q[4] - q[3]
-    diag += o.rho_bounds * (act[3].astype(float) + act[4])
+    band.diag += o.rho_bounds * (act[3].astype(float) + act[4])
     if k:
         G[:k] = 0.0
-        diag[:k] = 1.0
-        off[1 : k + 1] = 0.0
+        band.diag[:k] = 1.0
+        band.next_diag[:k] = 0.0
     if f < w:
         G[f:] = 0.0
-        diag[f:] = 1.0
-        off[f:] = 0.0
-    return G, ab
+        band.diag[f:] = 1.0
+        band.next_diag[f - 1 :] = 0.0
+    return G
 
 
 def _predicted(tm: _Terms, ev: _Eval, dx: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -304,28 +346,15 @@ def _predicted(tm: _Terms, ev: _Eval, dx: np.ndarray) -> tuple[np.ndarray, ...]:
     return (cg, tm.c[1] - dd, tm.c[2] + dd, tm.c[3] + dx, tm.c[4] - dx)
 
 
-def _band(D0: np.ndarray, D1: np.ndarray, D2: np.ndarray) -> np.ndarray:
-    """Upper band storage (2 nx + 1, W nx) of the block-banded symmetric matrix."""
-    w, nx, _ = D0.shape
-    ij, f0, f1, f2 = _band_index(w, nx)
-    ab = np.zeros((2 * nx + 1, w * nx))
-    flat = ab.reshape(-1)
-    flat[f0] = D0[:, ij[0], ij[1]]
-    if w > 1:
-        flat[f1] = D1.reshape(w - 1, -1)
-    if w > 2:
-        flat[f2] = D2
-    return ab
-
-
 def _satisfied(v: dict[str, float], o: Options) -> bool:
     return (v["ground_m"] <= o.tol_ground_m and v["stance_m"] <= o.tol_stance_m
-            and v["velocity_rad"] <= o.tol_velocity_rad and v["bounds_rad"] <= o.tol_bounds_rad)  # fmt: skip
+            and v["velocity_ratio"] <= o.tol_velocity_ratio and v["bounds_rad"] <= o.tol_bounds_rad)  # fmt: skip
 
 
 def _step(
     G0: np.ndarray,
-    ab0: np.ndarray,
+    base: _Band,
+    work: _Band,
     scale: np.ndarray,
     lam: np.ndarray,
     tm: _Terms,
@@ -338,23 +367,24 @@ def _step(
 ) -> tuple[np.ndarray | None, tuple[np.ndarray, ...], int]:
     """Damped Gauss-Newton step of the piecewise-quadratic model: the inequalities that
     the step itself would activate are added and the step recomputed (semismooth Newton
-    on the model, at most ``rounds`` factorisations)."""
+    on the model, at most ``rounds`` factorisations). ``base`` holds the matrix without
+    the inequalities; ``work`` is overwritten."""
     w, nx = G0.shape
     n_fact, dx = 0, None
     for r in range(rounds):
-        G, ab = _with_inequalities(G0, ab0, act, tm, ev, mu, pr, o)
-        ab[-1] += (np.reshape(lam, (-1, 1)) * (scale + 1e-6)).ravel()
+        work.buf[:] = base.buf
+        G = _with_inequalities(G0, work, act, tm, ev, mu, pr, o)
+        work.diag += lam[:, None] * (scale + 1e-6)
         n_fact += 1
-        try:
-            cb = sl.cholesky_banded(ab, overwrite_ab=True, lower=False, check_finite=False)
-        except np.linalg.LinAlgError:
+        sol = work.factor_solve(G)
+        if sol is None:
             return None, act, n_fact
-        dx = -sl.cho_solve_banded((cb, False), G.ravel(), check_finite=False).reshape(w, nx)
+        dx = -sol.reshape(w, nx)
         if r == rounds - 1:
             break
         # Constraints the step would violate by more than the tolerances join the model.
-        tols = (o.tol_ground_m, o.tol_velocity_rad, o.tol_velocity_rad, o.tol_bounds_rad,
-                o.tol_bounds_rad)  # fmt: skip
+        tol_v = o.tol_velocity_ratio * pr.vmax
+        tols = (o.tol_ground_m, tol_v, tol_v, o.tol_bounds_rad, o.tol_bounds_rad)
         new = [(m - rho * (c + tol)) > 0 for m, c, rho, tol in
                zip(mu[:5], _predicted(tm, ev, dx), _rhos(o), tols)]  # fmt: skip
         nxt = tuple(a | n for a, n in zip(act, new))  # grow only: the rounds terminate
@@ -379,10 +409,6 @@ def solve_window(
     # Multipliers carried from the previous window already hold most of the constraint
     # forces, so such a window starts stiffer.
     s0 = target.rho_start if mu is None else target.rho_start_carried
-    if pr.vmax.size:  # the 0.99 x URDF margin of the limits must absorb the tolerance
-        target = target._replace(
-            tol_velocity_rad=min(target.tol_velocity_rad, 0.003 * float(pr.vmax.min()))
-        )
     o = target._replace(
         rho_ground=target.rho_ground * s0,
         rho_stance=target.rho_stance * s0,
@@ -395,13 +421,15 @@ def solve_window(
     ev = _evaluate(fm, X, pr.P)
     tm = _terms(X, ev, pr, mu, o)
     lam = np.full(w, o.damping)  # LM damping per frame: raised only where the model failed
+    base, work = _Band(w, nx), _Band(w, nx)
     n_fact, converged, it = 0, False, 0
     for it in range(1, o.max_iter + 1):  # noqa: B007 (reported after the loop)
-        G0, ab0, scale = _base_system(ev, tm, pr, o)
+        G0, scale = _base_system(ev, tm, pr, o, base)
         act0 = tuple(p > 0 for p in tm.pi)
         accepted = False
         for _ in range(4):
-            dx, _, nf = _step(G0, ab0, scale, lam, tm, ev, mu, pr, o, act0, o.active_rounds)
+            dx, _, nf = _step(G0, base, work, scale, lam, tm, ev, mu, pr, o, act0,
+                              o.active_rounds)  # fmt: skip
             n_fact += nf
             if dx is None:
                 lam *= 10.0

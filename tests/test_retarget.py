@@ -376,11 +376,12 @@ def test_compiled_window_loop_equals_casadi_map(robots: dict) -> None:
 
 def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
     """The assembled gradient of the augmented-Lagrangian merit (tracking, accelerations,
-    every constraint kind active somewhere, fixed leading frames) vs central differences;
-    the band matrix is symmetric positive definite."""
+    every constraint kind active somewhere, self-collision rows too, fixed leading frames)
+    vs central differences; the band matrix is symmetric positive definite."""
     import stages.retarget.solver.banded as B
     from stages.retarget.compiled import compiled_frame_model
     from stages.retarget.solver.problem import Window
+    from stages.retarget.solver.selfcollision import Linearisation
 
     robot = robots["qinglong"]
     fm = compiled_frame_model(robot)
@@ -400,20 +401,27 @@ def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
     stance[2:7, 0] = True
     pr = Window(P, np.full(nx, 3.0), lower, upper, np.full(nx - 6, 0.02),
                    fm.ground_lower_m + 0.85, stance, 2)  # fmt: skip
-    o = B.Options(rho_ground=1e3, rho_stance=1e3, rho_velocity=1e3, rho_bounds=1e3)
-    mu = B.Multipliers(
-        *(np.abs(rng.normal(size=z.shape)) for z in B.Multipliers.zeros(w, nx, fm.n_ground))
-    )
+    o = B.Options(rho_ground=1e3, rho_stance=1e3, rho_velocity=1e3, rho_bounds=1e3,
+                  rho_self=1e3)  # fmt: skip
+    n_pairs, rows = 6, 12  # self-collision rows (selfcollision.Linearisation), some active
+    mu = B.Multipliers(*(np.abs(rng.normal(size=z.shape))
+                         for z in B.Multipliers.zeros(w, nx, fm.n_ground, n_pairs)))  # fmt: skip
+    z3 = np.zeros((rows, 3))
+    lin = Linearisation(X.copy(), np.sort(rng.integers(0, w, rows)), rng.integers(0, n_pairs, rows),
+                        1e-3 * rng.normal(size=rows), rng.normal(size=(rows, nx)), z3, z3, z3, X)  # fmt: skip
     ev = B._evaluate(fm, X, P)
-    tm = B._terms(X, ev, pr, mu, o)
+    tm = B._terms(X, ev, pr, mu, o, lin)
     assert all(int((pi > 0).sum()) > 0 for pi in tm.pi[:4])
+    assert 0 < int((tm.pi_self > 0).sum()) < rows
     band = B._Band(w, nx)
     G0, _ = B._base_system(ev, tm, pr, o, band)
-    G = B._with_inequalities(G0, band, tuple(pi > 0 for pi in tm.pi), tm, ev, mu, pr, o)
+    G = B._with_inequalities(G0, band, tuple(pi > 0 for pi in tm.pi), tm, ev, mu, pr, o,
+                             (lin, tm.pi_self > 0))  # fmt: skip
     d = rng.normal(size=(w, nx))
     d[:2] = 0.0
     eps = 1e-6
-    phi = [B._terms(Y, B._evaluate(fm, Y, P), pr, mu, o).phi for Y in (X + eps * d, X - eps * d)]
+    phi = [B._terms(Y, B._evaluate(fm, Y, P), pr, mu, o, lin).phi
+           for Y in (X + eps * d, X - eps * d)]  # fmt: skip
     assert (phi[0] - phi[1]) / (2 * eps) == pytest.approx(float(np.sum(G * d)), rel=1e-6)
     M = band.dense()
     assert np.linalg.eigvalsh(M).min() > 0

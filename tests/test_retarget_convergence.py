@@ -56,7 +56,8 @@ def test_metrics_report_convergence_per_window(clip: Motion, tmp_path: Path) -> 
     assert set(m["window_status"]) == {"converged"} and "ipopt_status" not in m
     # window 1 commits 60 - (20 - 3) frames; window 2 starts 3 held frames before that
     assert m["window_frames"][:2] == [[0, 60], [40, 100]]
-    assert set(m["max_violation"]) == {"ground_m", "velocity_ratio", "position_rad", "stance_m", "zmp_m"}
+    assert set(m["max_violation"]) == {"ground_m", "velocity_ratio", "position_rad", "stance_m",
+                                       "zmp_m", "self_collision_m"}  # fmt: skip
     assert m["max_violation"]["zmp_m"] == 0.0  # the family is off with dynamics: none
     for f in FAMILIES:
         assert 0.0 <= m["max_violation"][f.key] <= f.tolerance

@@ -21,6 +21,11 @@ from stages.retarget.mapping import ORIENTED, Targets, map_motion
 from stages.retarget.solver import Backend, Problem, Windowing, WindowStats, make_backend, solve
 from stages.retarget.solver.constraints import violated, violations
 from stages.retarget.solver.problem import CONVERGED, objective
+from stages.retarget.solver.selfcollision import (
+    SELF_COLLISION_BACKENDS,
+    SELF_COLLISION_MARGIN_M,
+    self_collision_model,
+)
 
 #: Default cost weights; ``keypoint_scale`` multiplies ``position`` per keypoint.
 #: Accelerations 2e-5 (was 2e-4): that smoothing weight priced a 100 rad/s^2 joint
@@ -136,6 +141,8 @@ def retarget_nlp(
     backend: Backend | None = None,
     dynamics: str = "none",
     zmp_margin_m: float = 0.02,
+    self_collision: bool = False,
+    self_collision_margin_m: float = SELF_COLLISION_MARGIN_M,
 ) -> Result:
     """Retarget one clip by the windowed whole-trajectory NLP.
 
@@ -147,6 +154,9 @@ def retarget_nlp(
     process's CPU time: on a loaded machine it measures the per-core cost that wall time
     does not. ``dynamics``: ``none`` (kinematic) or ``zmp`` (the ``zmp`` constraint family,
     ``solver.zmp``, with the support polygon shrunk by ``zmp_margin_m``).
+    ``self_collision``: the ``self_collision_m`` family (``solver.selfcollision``: every
+    pair of the robot's collision geoms at least ``self_collision_margin_m`` apart; the
+    ``banded`` solver only).
     """
     cpu = time.process_time()
     w = {**DEFAULT_WEIGHTS, **(weights or {})}
@@ -163,6 +173,9 @@ def retarget_nlp(
         zm = build_zmp_model(robot, fps, zmp_margin_m)
     elif dynamics != "none":
         raise ValueError(f"dynamics {dynamics!r}: use none or zmp")
+    if self_collision and solver not in SELF_COLLISION_BACKENDS:
+        raise ValueError(f"solver {solver!r} has no self_collision family; use solver: banded")
+    sc = self_collision_model(robot, self_collision_margin_m) if self_collision else None
     backend = backend or make_backend(solver, fm, robot, solver_options, zm)
     P, q_ref = make_params(robot, targets, w)
     _, base_pos = base_reference(robot, targets)
@@ -179,7 +192,7 @@ def retarget_nlp(
     s_acc[0:6] = np.sqrt(w["base_acceleration"]) * fps**2
     vel = np.minimum(lim.velocity_rad_s, 1e3) * 0.99 / fps
     pr = Problem(fm, np.ascontiguousarray(P.T), x0.T.copy(), s_acc, lower, upper, vel, contact,
-                 support, zm)  # fmt: skip
+                 support, zm, sc)  # fmt: skip
     tic = time.perf_counter()
     x, stats = solve(pr, backend, Windowing(window, overlap), workers)
     t_nlp = time.perf_counter() - tic

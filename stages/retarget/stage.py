@@ -41,6 +41,10 @@ class RetargetParams(Params):
     # ballistic COM in flight: solver/zmp.py; needs solver: ipopt)
     dynamics: Literal["none", "zmp"] = "none"
     zmp_margin_m: float = Field(0.02, ge=0)  # the support polygon shrunk by this, m
+    # every pair of the robot's own collision geoms kept self_collision_margin_m apart
+    # (solver/selfcollision.py; solver: banded only)
+    self_collision: bool = False
+    self_collision_margin_m: float = Field(0.01, ge=0)
 
 
 def load_inputs(inputs: Inputs, robot_param: str) -> tuple[Any, Any]:
@@ -105,11 +109,18 @@ class RetargetStage(Stage):
         from stages.retarget.write import check_layout, write_item
 
         from stages.retarget.solver import ZMP_BACKENDS
+        from stages.retarget.solver.selfcollision import SELF_COLLISION_BACKENDS
 
         if params.dynamics != "none" and params.solver not in ZMP_BACKENDS:
             raise StageError(
                 f"params.dynamics: {params.dynamics} needs solver: {' or '.join(ZMP_BACKENDS)}"
                 f" (solver {params.solver} has no zmp constraint family); set params.solver"
+            )
+        if params.self_collision and params.solver not in SELF_COLLISION_BACKENDS:
+            raise StageError(
+                f"params.self_collision: true needs solver: {' or '.join(SELF_COLLISION_BACKENDS)}"
+                f" (solver {params.solver} has no self_collision family); set params.solver or"
+                " params.self_collision: false"
             )
         unknown = sorted(set(params.weights) - set(DEFAULT_WEIGHTS))
         if unknown:
@@ -124,6 +135,8 @@ class RetargetStage(Stage):
                 workers=params.workers,
                 dynamics=params.dynamics,
                 zmp_margin_m=params.zmp_margin_m,
+                self_collision=params.self_collision,
+                self_collision_margin_m=params.self_collision_margin_m,
             )  # fmt: skip
         except (SkeletonError, MappingParamError) as exc:
             raise StageError(f"{inputs.path}: {exc}") from None
@@ -135,6 +148,8 @@ class RetargetStage(Stage):
             method="nlp",
             solver=params.solver,
             dynamics=params.dynamics,
+            self_collision_constrained=params.self_collision,
+            self_collision_margin_m=params.self_collision_margin_m,
             robot=robot.name,
             solve_seconds=res.seconds["total"],
             seconds=res.seconds,

@@ -19,7 +19,12 @@ Levenberg-Marquardt steps on the banded system:
   quadratic whose multiplier ``mu`` is updated after every accepted step, so the
   violation goes to zero instead of to ``force / rho``;
 * equalities ``e(x) = 0`` (stance foot fixed horizontally between contact frames) enter
-  as ``mu e + rho e^2 / 2``.
+  as ``mu e + rho e^2 / 2``;
+* the self-collision distances (``selfcollision.py``, when the window has that model) are
+  inequalities of the same kind on an active set of (frame, pair) rows found by MuJoCo's
+  narrow phase, re-evaluated at every trial point (``SelfCollisionModel.update``), and a
+  window converges only when the exact distances hold. They are per frame: the band is
+  unchanged.
 
 Each iteration is one evaluation of the fused compiled per-frame function over the window
 (``compiled.evaluate_full``), one band assembly (block writes through strided views of
@@ -43,6 +48,7 @@ from scipy.linalg import lapack
 from stages.retarget.compiled import evaluate_full
 from stages.retarget.frame_model import FrameModel
 from stages.retarget.solver.problem import CONVERGED, MAX_ITER, STALLED, Window, WindowInfo
+from stages.retarget.solver.selfcollision import Linearisation
 
 
 class Options(NamedTuple):
@@ -57,10 +63,12 @@ class Options(NamedTuple):
     rho_stance: float = 1e7
     rho_velocity: float = 1e5
     rho_bounds: float = 1e5
+    rho_self: float = 1e6
     tol_ground_m: float = 1e-3  # the stage lifts the base by what is left (solve.py)
     tol_stance_m: float = 1e-4  # per frame; the stance phases' slide is checked after the solve
     tol_velocity_ratio: float = 3e-3  # of each joint's limit, as the velocity family measures it
     tol_bounds_rad: float = 1e-4
+    tol_self_m: float = 1e-3  # exact distances, re-measured by MuJoCo
     ftol: float = 2e-3  # x sqrt(target rho / rho) while the penalties are soft
     rho_start: float = 1e-2  # first penalties = rho_* x rho_start
     rho_start_carried: float = 1e-1  # the same when multipliers come from the last window
@@ -82,13 +90,14 @@ class Multipliers(NamedTuple):
     bnd_lo: np.ndarray  # (W, nx)
     bnd_hi: np.ndarray
     stance: np.ndarray  # (W - 1, 4)
+    self_collision: np.ndarray  # (W, n_pairs) per candidate pair of selfcollision.py
 
     @classmethod
-    def zeros(cls, w: int, nx: int, n_ground: int) -> Multipliers:
+    def zeros(cls, w: int, nx: int, n_ground: int, n_pairs: int = 0) -> Multipliers:
         nj = nx - 6
         z = np.zeros
         return cls(z((w, n_ground)), z((w - 1, nj)), z((w - 1, nj)), z((w, nx)), z((w, nx)),
-                   z((w - 1, 4)))  # fmt: skip
+                   z((w - 1, 4)), z((w, n_pairs)))  # fmt: skip
 
 
 class Info(NamedTuple):
@@ -203,14 +212,21 @@ class _Terms(NamedTuple):
     A: np.ndarray  # (W-2, nx) scaled accelerations
     violation: dict[str, float]
     local: np.ndarray  # (W,) the merit split by frame (coupling terms on their later frame)
+    c_self: np.ndarray  # (R,) linearised self-collision rows (``Linearisation``) >= 0
+    pi_self: np.ndarray  # (R,) their multiplier estimates
 
 
 def _rhos(o: Options) -> tuple[float, ...]:
     return (o.rho_ground, o.rho_velocity, o.rho_velocity, o.rho_bounds, o.rho_bounds)
 
 
-def _terms(X: np.ndarray, ev: _Eval, pr: Window, mu: Multipliers, o: Options) -> _Terms:
-    """Merit value, constraint values, multiplier estimates and violations at X."""
+def _terms(
+    X: np.ndarray, ev: _Eval, pr: Window, mu: Multipliers, o: Options,
+    lin: Linearisation | None = None,
+) -> _Terms:
+    """Merit value, constraint values, multiplier estimates and violations at X (``lin``:
+    the self-collision rows, none when the family is off)."""
+    lin = lin if lin is not None else Linearisation.empty(X)
     A = pr.s_acc * (X[:-2] - 2.0 * X[1:-1] + X[2:]) if len(X) > 2 else np.zeros((0, X.shape[1]))
     local = 0.5 * np.einsum("ti,ti->t", ev.r, ev.r)
     if len(X) > 2:
@@ -226,6 +242,10 @@ def _terms(X: np.ndarray, ev: _Eval, pr: Window, mu: Multipliers, o: Options) ->
     e = (ev.F[1:] - ev.F[:-1]) * mask
     pi_e = (mu.stance + o.rho_stance * e) * mask
     local[1:] += np.einsum("ti,ti->t", mu.stance + 0.5 * o.rho_stance * e, e)
+    c_self = lin.values(X)
+    mu_self = mu.self_collision[lin.frame, lin.pair]
+    pi_self = np.maximum(0.0, mu_self - o.rho_self * c_self)
+    np.add.at(local, lin.frame, (pi_self**2 - mu_self**2) / (2.0 * o.rho_self))
     phi = float(local.sum())
     k, k1 = pr.n_fixed, max(pr.n_fixed - 1, 0)
     f = len(X) - pr.n_fixed_tail  # frames [k, f) are free; pairs [k - 1, f) touch one
@@ -235,8 +255,9 @@ def _terms(X: np.ndarray, ev: _Eval, pr: Window, mu: Multipliers, o: Options) ->
         "velocity_ratio": max(neg(c[1][k1:f] / pr.vmax), neg(c[2][k1:f] / pr.vmax)),
         "bounds_rad": max(neg(c[3][k:f]), neg(c[4][k:f])),
         "stance_m": float(np.abs(e[k1:f]).max()) if e[k1:f].size else 0.0,
+        "self_m": neg(c_self[(lin.frame >= k) & (lin.frame < f)]),
     }
-    return _Terms(phi, c, tuple(pis), pi_e, A, viol, local)
+    return _Terms(phi, c, tuple(pis), pi_e, A, viol, local, c_self, pi_self)
 
 
 def _base_system(
@@ -298,10 +319,12 @@ def _with_inequalities(
     mu: Multipliers,
     pr: Window,
     o: Options,
+    act_self: tuple[Linearisation, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Gradient, and in ``band`` (a copy of the base system) the matrix, with the quadratic
     model of the inequalities marked in ``act``: ``(mu - rho (c + dc/dx dx))^2 / (2 rho)``,
-    i.e. gradient ``-(mu - rho c) dc/dx`` and curvature ``rho dc/dx^T dc/dx``."""
+    i.e. gradient ``-(mu - rho c) dc/dx`` and curvature ``rho dc/dx^T dc/dx``; ``act_self``:
+    the self-collision rows and which of them are in the model."""
     w, nx = G.shape
     k = pr.n_fixed
     G = G.copy()
@@ -317,6 +340,18 @@ def _with_inequalities(
         G[fr] -= (q[0][fr, None, :] @ Jg)[:, 0]
         Ja = Jg * ag[fr][:, :, None]
         band.diag_blocks[fr] += (Ja.transpose(0, 2, 1) @ Ja) * (o.rho_ground * _lower_mask(nx))
+    # Self-collision rows: dense per frame, like the ground rows.
+    lin, a_self = act_self or (Linearisation.empty(G), np.zeros(0, bool))
+    rows = np.flatnonzero(a_self & (lin.frame >= k) & (lin.frame < f))
+    if rows.size:
+        t = lin.frame[rows]
+        J = lin.J[rows]
+        q_self = mu.self_collision[t, lin.pair[rows]] - o.rho_self * tm.c_self[rows]
+        np.add.at(G, t, -q_self[:, None] * J)
+        fr, inv = np.unique(t, return_inverse=True)
+        blocks = np.zeros((len(fr), nx, nx))
+        np.add.at(blocks, inv, J[:, :, None] * J[:, None, :])
+        band.diag_blocks[fr] += blocks * (o.rho_self * _lower_mask(nx))
     # Velocity limits (joints): c = vmax -+ (x[t+1] - x[t]).
     pv = q[1] - q[2]
     G[1:, 6:] += pv
@@ -348,7 +383,8 @@ def _predicted(tm: _Terms, ev: _Eval, dx: np.ndarray) -> tuple[np.ndarray, ...]:
 
 def _satisfied(v: dict[str, float], o: Options) -> bool:
     return (v["ground_m"] <= o.tol_ground_m and v["stance_m"] <= o.tol_stance_m
-            and v["velocity_ratio"] <= o.tol_velocity_ratio and v["bounds_rad"] <= o.tol_bounds_rad)  # fmt: skip
+            and v["velocity_ratio"] <= o.tol_velocity_ratio and v["bounds_rad"] <= o.tol_bounds_rad
+            and v["self_m"] <= o.tol_self_m)  # fmt: skip
 
 
 def _step(
@@ -364,6 +400,7 @@ def _step(
     o: Options,
     act: tuple[np.ndarray, ...],
     rounds: int,
+    lin: Linearisation,
 ) -> tuple[np.ndarray | None, tuple[np.ndarray, ...], int]:
     """Damped Gauss-Newton step of the piecewise-quadratic model: the inequalities that
     the step itself would activate are added and the step recomputed (semismooth Newton
@@ -371,9 +408,11 @@ def _step(
     the inequalities; ``work`` is overwritten."""
     w, nx = G0.shape
     n_fact, dx = 0, None
+    mu_self = mu.self_collision[lin.frame, lin.pair]
+    a_self = tm.pi_self > 0
     for r in range(rounds):
         work.buf[:] = base.buf
-        G = _with_inequalities(G0, work, act, tm, ev, mu, pr, o)
+        G = _with_inequalities(G0, work, act, tm, ev, mu, pr, o, (lin, a_self))
         work.diag += lam[:, None] * (scale + 1e-6)
         n_fact += 1
         sol = work.factor_solve(G)
@@ -388,9 +427,11 @@ def _step(
         new = [(m - rho * (c + tol)) > 0 for m, c, rho, tol in
                zip(mu[:5], _predicted(tm, ev, dx), _rhos(o), tols)]  # fmt: skip
         nxt = tuple(a | n for a, n in zip(act, new))  # grow only: the rounds terminate
-        if all(np.array_equal(a, b) for a, b in zip(act, nxt)):
+        c_next = tm.c_self + lin.predicted(dx)
+        s_next = a_self | ((mu_self - o.rho_self * (c_next + o.tol_self_m)) > 0)
+        if all(np.array_equal(a, b) for a, b in zip(act, nxt)) and np.array_equal(a_self, s_next):
             break
-        act = nxt
+        act, a_self = nxt, s_next
     return dx, act, n_fact
 
 
@@ -414,12 +455,26 @@ def solve_window(
         rho_stance=target.rho_stance * s0,
         rho_velocity=target.rho_velocity * s0,
         rho_bounds=target.rho_bounds * s0,
+        rho_self=target.rho_self * s0,
     )
     w, nx = X0.shape
     X = X0.copy()
-    mu = mu or Multipliers.zeros(w, nx, fm.n_ground)
+    sc = pr.self_collision
+    mu = mu or Multipliers.zeros(w, nx, fm.n_ground, sc.n_pairs if sc is not None else 0)
+
+    def linearise(X: np.ndarray, mu: Multipliers) -> Linearisation:
+        """The self-collision rows at X (exact MuJoCo distances there)."""
+        if sc is None:
+            return Linearisation.empty(X)
+        return sc.linearise(X, pr.P, mu.self_collision)
+
+    def moved(lin: Linearisation, X: np.ndarray, mu: Multipliers) -> Linearisation:
+        """The rows at a trial point X: the merit sees the distances there, not a model."""
+        return lin if sc is None else sc.update(lin, X, pr.P, mu.self_collision)
+
+    lin = linearise(X, mu)
     ev = _evaluate(fm, X, pr.P)
-    tm = _terms(X, ev, pr, mu, o)
+    tm = _terms(X, ev, pr, mu, o, lin)
     lam = np.full(w, o.damping)  # LM damping per frame: raised only where the model failed
     base, work = _Band(w, nx), _Band(w, nx)
     n_fact, converged, it = 0, False, 0
@@ -429,7 +484,7 @@ def solve_window(
         accepted = False
         for _ in range(4):
             dx, _, nf = _step(G0, base, work, scale, lam, tm, ev, mu, pr, o, act0,
-                              o.active_rounds)  # fmt: skip
+                              o.active_rounds, lin)  # fmt: skip
             n_fact += nf
             if dx is None:
                 lam *= 10.0
@@ -439,7 +494,8 @@ def solve_window(
             # then backtrack along the whole step; fall back to more damping.
             Xn = X + dx
             evn = _evaluate(fm, Xn, pr.P)
-            tmn = _terms(Xn, evn, pr, mu, o)
+            linn = moved(lin, Xn, mu)
+            tmn = _terms(Xn, evn, pr, mu, o, linn)
             alpha = 1.0
             if tmn.phi <= tm.phi:
                 accepted = True
@@ -451,7 +507,8 @@ def solve_window(
                 a = np.where(bad, alpha, 1.0)[:, None] if alpha == 0.25 else alpha
                 Xn = X + a * dx
                 evn = _evaluate(fm, Xn, pr.P)
-                tmn = _terms(Xn, evn, pr, mu, o)
+                linn = moved(lin, Xn, mu)
+                tmn = _terms(Xn, evn, pr, mu, o, linn)
                 if tmn.phi <= tm.phi:
                     accepted = True
                     break
@@ -464,19 +521,31 @@ def solve_window(
         if not accepted:
             break
         dphi = tm.phi - tmn.phi
-        X, ev, tm = Xn, evn, tmn
+        X, ev, tm, lin = Xn, evn, tmn, linn
         # Inner problem (fixed multipliers) solved: stop, or update the multipliers.
         # Inexact inner solves while the penalties are soft (AL practice): the soft
         # problem's optimum is not the answer, its constraint estimate is.
         soft = np.sqrt(target.rho_ground / o.rho_ground)
         if dphi <= o.ftol * soft * max(abs(tm.phi), 1e-9) or np.abs(dx).max() < o.step_tol:
             if _satisfied(tm.violation, o):
-                converged = True
-                break
-            mu = Multipliers(*tm.pi, tm.pi_e)
+                if sc is None:
+                    converged = True
+                    break
+                # Judged on exact distances; if they do not hold, the inner solve goes on
+                # with the fresh rows (its multipliers never saw them: no update).
+                lin = linearise(X, mu)
+                tm = _terms(X, ev, pr, mu, o, lin)
+                if _satisfied(tm.violation, o):
+                    converged = True
+                    break
+                continue
+            mu_self = np.zeros_like(mu.self_collision)
+            mu_self[lin.frame, lin.pair] = tm.pi_self
+            mu = Multipliers(*tm.pi, tm.pi_e, mu_self)
             o = o._replace(**{k: min(getattr(o, k) * 10.0, getattr(target, k)) for k in
-                              ("rho_ground", "rho_stance", "rho_velocity", "rho_bounds")})  # fmt: skip
-            tm = _terms(X, ev, pr, mu, o)
+                              ("rho_ground", "rho_stance", "rho_velocity", "rho_bounds",
+                               "rho_self")})  # fmt: skip
+            tm = _terms(X, ev, pr, mu, o, lin)
     info = Info(it, n_fact, converged, time.perf_counter() - tic, tm.violation, not accepted)
     return X, mu, info
 
@@ -489,9 +558,11 @@ def _dilate(mask: np.ndarray, k: int) -> np.ndarray:
     return c > 0.5
 
 
-def _shift(mu: Multipliers, offset: int, w: int, nx: int, n_ground: int) -> Multipliers:
+def _shift(
+    mu: Multipliers, offset: int, w: int, nx: int, n_ground: int, n_pairs: int
+) -> Multipliers:
     """Multipliers of the frames a new window shares with the last one, zeros elsewhere."""
-    new = Multipliers.zeros(w, nx, n_ground)
+    new = Multipliers.zeros(w, nx, n_ground, n_pairs)
     out = []
     for old, fresh in zip(mu, new):
         k = min(len(old) - offset, len(fresh))
@@ -520,4 +591,4 @@ class Banded:
 
     def carry_over(self, mu: Multipliers, offset: int, w: int) -> Multipliers:
         """The multipliers of a window starting ``offset`` frames later, ``w`` frames long."""
-        return _shift(mu, offset, w, self.fm.nx, self.fm.n_ground)
+        return _shift(mu, offset, w, self.fm.nx, self.fm.n_ground, mu.self_collision.shape[1])

@@ -13,11 +13,14 @@ by these measures on the frames it was free to move (not by its own stopping tes
 * ``stance_m``: horizontal motion of a stance foot keypoint between two contact frames, m;
 * ``zmp_m`` (only with ``dynamics: zmp``, ``zmp.py``): the point-mass multi-body ZMP's
   distance outside the shrunk support polygon in contact frames, or in flight the COM's
-  deviation from the ballistic acceleration times dt^2, m.
+  deviation from the ballistic acceleration times dt^2, m;
+* ``self_collision_m`` (only with ``self_collision``, ``selfcollision.py``): how far a pair of
+  the robot's own collision geoms is inside its clearance (exact MuJoCo distances), m.
 
-A new family (e.g. self-collision distances) adds a ``Family`` here with its per-frame
-measure, its rows to the per-frame inequality function of ``frame_model`` (the backends
-take every row of ``ground`` with its lower bound), and appears in ``max_violation``.
+A new family adds a ``Family`` here with its per-frame measure, and its rows to the
+per-frame inequality function of ``frame_model`` (the backends take every row of ``ground``
+with its lower bound) or, when its rows change with the solution, to a backend's own
+active set (``selfcollision.py`` in ``banded.py``); it appears in ``max_violation``.
 """
 
 from __future__ import annotations
@@ -85,12 +88,19 @@ def _zmp(e: Evaluation) -> np.ndarray:
     return violation(e.win.zmp, e.X, e.win.P, e.win.support)
 
 
+def _self_collision(e: Evaluation) -> np.ndarray:
+    if e.win.self_collision is None:
+        return np.zeros(len(e.X))
+    return e.win.self_collision.violation(e.X, e.win.P)
+
+
 FAMILIES: tuple[Family, ...] = (
     Family("ground_m", 1e-3, _ground),
     Family("velocity_ratio", 3e-3, _velocity, pairs=True),
     Family("position_rad", 1e-4, _position),
     Family("stance_m", 1e-4, _stance, pairs=True),
     Family("zmp_m", 1e-3, _zmp),
+    Family("self_collision_m", 1e-3, _self_collision),
 )
 
 

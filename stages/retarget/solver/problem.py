@@ -31,6 +31,7 @@ class Window(NamedTuple):
     n_fixed_tail: int = 0  # trailing frames held too (seams between parallel segments)
     support: np.ndarray | None = None  # (W, P) sole points in contact (dynamics: zmp)
     zmp: Any = None  # zmp.ZmpModel of the zmp family, or None (no dynamics)
+    self_collision: Any = None  # selfcollision.SelfCollisionModel, or None (family off)
 
 
 def held_frames(win: Window, w: int) -> np.ndarray:
@@ -54,6 +55,7 @@ class Problem(NamedTuple):
     contact: np.ndarray  # (T, 2) bool human foot contact, left/right
     support: np.ndarray | None = None  # (T, P) sole points in contact (dynamics: zmp)
     zmp: Any = None  # zmp.ZmpModel: the zmp constraint family is on (dynamics: zmp)
+    self_collision: Any = None  # selfcollision.SelfCollisionModel: the family is on
 
     @property
     def n_frames(self) -> int:
@@ -65,7 +67,7 @@ class Problem(NamedTuple):
         sup = self.support[start:end] if self.support is not None else None
         return Window(self.P[start:end], self.s_acc, self.lower, self.upper, self.vmax,
                       self.fm.ground_lower_m, c[1:] & c[:-1], n_fixed, n_fixed_tail,
-                      sup, self.zmp)  # fmt: skip
+                      sup, self.zmp, self.self_collision)  # fmt: skip
 
     def segment(self, start: int, end: int) -> Problem:
         """The same problem restricted to frames [start, end)."""

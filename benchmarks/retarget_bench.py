@@ -8,18 +8,23 @@ Same mapping, targets and contacts for every method, scored by the same metrics
 * ``shipped``: every shipped clip, NLP (default solver) vs mink vs CCD;
 * ``stress``: every clip of the stress set (``benchmarks/stress_set.py``), NLP vs mink,
   with the NLP's convergence, constraint violations and repairs;
+* ``workers``: the stress clips longer than 60 s with ``workers`` 1 and 2 (both cores over
+  segments of the clip): frames/s wall and per CPU-second of the process and its workers;
 * ``solvers``: banded, fatrop and IPOPT on the same NLP and warm start, every shipped and
-  stress clip cut to its first ``--compare-seconds`` s: output frames/s (solve only and
-  total with the solver builds), final objective, largest violation, iterations,
-  convergence;
+  stress clip cut to its first ``--compare-seconds`` s (one window), each solve in a child
+  process stopped after ``--solver-budget`` CPU seconds (result ``time limit``; the NLP
+  builds happen before, outside the budget): output frames/s (of the solves, wall, and per
+  CPU-second of the child), final objective, largest violation relative to its tolerance,
+  iterations, result; JSON ``--solvers-json``;
 * ``official``: the loong_retarget CSVs.
 
     python benchmarks/retarget_bench.py                       # everything, both robots
     python benchmarks/retarget_bench.py --sections shipped --max-seconds 5 --robots unitree_g1
     python benchmarks/retarget_bench.py --sections official   # only the loong_retarget section
 
-Times are single-process wall clock on a shared machine; fps = output frames (30 fps) per
-second of mapping + warm start + solve (NLP) or mapping + IK loop (mink). Compiled
+Rates: fps = output frames (30 fps) per second of mapping + warm start + solve (NLP) or
+mapping + IK loop (mink), wall clock (``fps_solved``) and per CPU-second (``fps_cpu``: the
+per-core cost, which a shared machine's wall clock does not show). Compiled
 per-frame libraries are cached on disk, so the first NLP run of a robot pays a few seconds
 of gcc once; run twice for steady-state numbers.
 """
@@ -32,6 +37,7 @@ import os
 import sys
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # MUMPS/BLAS threads only contend on 2 shared cores
@@ -225,13 +231,19 @@ def official_rows() -> list[dict]:
     return rows
 
 
+SECTIONS = ("shipped", "stress", "workers", "solvers", "official")
+#: Section workers: the stress clips longer than 60 s, solved with 1 and 2 worker processes.
+LONG_CLIPS = ("131_dance_long", "01_01_long")
 SOLVERS = ("banded", "fatrop", "ipopt")
+#: Result of a solve stopped at its CPU-time budget (section solvers).
+TIME_LIMIT = "time limit"
 
 
 _BACKENDS: dict = {}  # (robot, solver) -> (robot, backend): NLPs built once per window length
 
 
-def _backend(robot_name: str, solver: str):  # noqa: ANN202
+def _backend(robot_name: str, solver: str, frames: int):  # noqa: ANN202
+    """The backend, with its NLP for ``frames``-frame windows built (outside any budget)."""
     from stages.retarget.compiled import compiled_frame_model
     from stages.retarget.solver import make_backend
     from stages.robot import load_robot
@@ -242,58 +254,142 @@ def _backend(robot_name: str, solver: str):  # noqa: ANN202
             robot,
             make_backend(solver, compiled_frame_model(robot), robot),
         )
-    return _BACKENDS[robot_name, solver]
+    robot, backend = _BACKENDS[robot_name, solver]
+    if hasattr(backend, "prepare"):
+        backend.prepare(frames)
+    return robot, backend
 
 
-def solver_rows(robot_name: str, clip: str, motion) -> list[dict]:
-    """banded, fatrop and IPOPT on the same NLP and warm start (``retarget_nlp``)."""
+def _with_cpu_budget(fn, seconds: float):  # noqa: ANN001, ANN202
+    """``fn()`` in a forked process that the kernel stops after ``seconds`` of CPU time
+    (RLIMIT_CPU); None if it was stopped. The parent's built NLPs are inherited."""
+    import multiprocessing as mp
+    import resource
+
+    ctx = mp.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+
+    def child() -> None:
+        resource.setrlimit(resource.RLIMIT_CPU, (int(seconds), int(seconds) + 5))
+        try:
+            send.send(fn())
+        except BaseException as exc:  # re-raised in the parent
+            send.send(exc)
+
+    proc = ctx.Process(target=child)
+    proc.start()
+    send.close()
+    try:
+        out = recv.recv()
+    except EOFError:  # killed by SIGXCPU at the budget
+        out = None
+    proc.join()
+    if isinstance(out, BaseException):
+        raise out
+    return out
+
+
+def _solve_once(motion, robot, solver: str, backend) -> tuple:  # noqa: ANN001
+    """What a child process sends back of ``retarget_nlp`` (the Result's arrays stay)."""
     from stages.retarget.solve import retarget_nlp
+
+    res = retarget_nlp(motion, robot, 30.0, solver=solver, backend=backend)
+    return (res.qpos.shape[0], res.windows, res.seconds, res.objective, res.max_violation,
+            res.converged)  # fmt: skip
+
+
+def solver_rows(robot_name: str, clip: str, motion, budget_cpu_s: float) -> list[dict]:
+    """banded, fatrop and IPOPT on the same NLP and warm start (``retarget_nlp``), each
+    solve in a child process stopped after ``budget_cpu_s`` CPU seconds."""
     from stages.retarget.solver.constraints import FAMILIES
 
+    frames = int(round((motion.n_frames - 1) * 30.0 / motion.fps)) + 1
     rows = []
     for solver in SOLVERS:
-        robot, backend = _backend(robot_name, solver)
-        res = retarget_nlp(motion, robot, 30.0, solver=solver, backend=backend)
-        n = res.qpos.shape[0]
-        solve_s = sum(w.seconds for w in res.windows)
-        rows.append({
-            "section": "solvers", "clip": clip, "robot": robot_name, "solver": solver,
-            "frames": n, "fps_solve": n / solve_s, "fps_total": n / res.seconds["total"],
-            "fps_cpu": n / res.seconds["cpu"], "objective": res.objective,
-            "max_violation": res.max_violation,
-            "max_violation_rel": max(res.max_violation[f.key] / f.tolerance for f in FAMILIES),
-            "iterations": sum(w.iterations for w in res.windows), "converged": res.converged,
-            "window_status": [w.status for w in res.windows],
-            "retries": [list(w.attempts) for w in res.windows if w.attempts],
+        robot, backend = _backend(robot_name, solver, frames)
+        row = {"section": "solvers", "clip": clip, "robot": robot_name, "solver": solver,
+               "budget_cpu_s": budget_cpu_s}  # fmt: skip
+        out = _with_cpu_budget(partial(_solve_once, motion, robot, solver, backend), budget_cpu_s)
+        if out is None:
+            row.update(result=TIME_LIMIT, frames=frames, converged=False)
+            rows.append(row)
+            continue
+        n, windows, seconds, objective, max_violation, converged = out
+        solve_s = sum(w.seconds for w in windows)
+        row.update({
+            "result": "converged" if converged else "not converged",
+            "frames": n, "fps_solve": n / solve_s, "fps_total": n / seconds["total"],
+            "fps_cpu": n / seconds["cpu"], "objective": objective, "max_violation": max_violation,
+            "max_violation_rel": max(max_violation[f.key] / f.tolerance for f in FAMILIES),
+            "iterations": sum(w.iterations for w in windows), "converged": converged,
+            "window_status": [w.status for w in windows],
+            "retries": [list(w.attempts) for w in windows if w.attempts],
         })  # fmt: skip
-    best = min(r["objective"] for r in rows)
+        rows.append(row)
+    done = [r["objective"] for r in rows if r["result"] != TIME_LIMIT]
     for r in rows:
-        r["objective_rel"] = r["objective"] / best - 1.0
+        if r["result"] != TIME_LIMIT:
+            r["objective_rel"] = r["objective"] / min(done) - 1.0
     return rows
 
 
-def print_solver_table(rows: list[dict]) -> None:
-    head = ["clip", "robot", "solver", "frames", "fps solve", "fps total (builds)", "objective",
-            "obj. vs best", "max viol. / tol", "iterations", "converged"]  # fmt: skip
-    print("\n| " + " | ".join(head) + " |\n|" + "---|" * len(head))
+def workers_rows_of(robot_name: str, clip: str, motion) -> list[dict]:
+    """The NLP of one clip with ``workers`` 1 and 2: wall rate and rate per CPU-second
+    (this process and its forked workers)."""
+    from stages.retarget.solve import retarget_nlp
+    from stages.robot import load_robot
+
+    robot = load_robot(robot_name)
+    rows = []
+    for n in (1, 2):
+        row = nlp_row(retarget_nlp(motion, robot, 30.0, workers=n), robot, clip)
+        row.update(section="workers", workers=n)
+        rows.append(row)
+    return rows
+
+
+def print_workers_table(rows: list[dict]) -> None:
+    _print_head(["clip", "robot", "workers", "frames", "fps wall", "fps per cpu-s", "converged",
+                 "windows", "kp err cm", "pen %", "vel. viol.", "limit viol."])  # fmt: skip
     for r in rows:
-        print(f"| {r['clip']} | {r['robot']} | {r['solver']} | {r['frames']} | {r['fps_solve']:.0f} |"
-              f" {r['fps_total']:.0f} | {r['objective']:.5g} | {100 * r['objective_rel']:+.2f} % |"
-              f" {r['max_violation_rel']:.2f} | {r['iterations']} | {r['converged']} |")  # fmt: skip
-    print("\nper solver: median fps solve, median objective vs best, clips converged")
+        print(f"| {r['clip']} | {r['robot']} | {r['workers']} | {r['frames']} | {r['fps_solved']:.0f} |"
+              f" {r['fps_cpu']:.0f} | {r['converged']} | {r['windows']} | {100 * r['keypoint_err_mean_m']:.1f} |"
+              f" {r['penetration_frames_pct']:.2f} | {r['velocity_violations']} | {r['limit_violations']} |")  # fmt: skip
+
+
+def _print_head(head: list[str]) -> None:
+    print("\n| " + " | ".join(head) + " |\n|" + "---|" * len(head))
+
+
+def print_solver_table(rows: list[dict]) -> None:
+    _print_head(["clip", "robot", "solver", "frames", "result", "fps solve", "fps cpu",
+                 "objective", "obj. vs best", "max viol. / tol", "iterations"])  # fmt: skip
+    for r in rows:
+        if r["result"] == TIME_LIMIT:
+            print(f"| {r['clip']} | {r['robot']} | {r['solver']} | {r['frames']} |"
+                  f" {TIME_LIMIT} (> {r['budget_cpu_s']:.0f} cpu-s) | | | | | | |")  # fmt: skip
+            continue
+        print(f"| {r['clip']} | {r['robot']} | {r['solver']} | {r['frames']} | {r['result']} |"
+              f" {r['fps_solve']:.1f} | {r['fps_cpu']:.1f} | {r['objective']:.5g} |"
+              f" {100 * r['objective_rel']:+.2f} % | {r['max_violation_rel']:.2f} | {r['iterations']} |")  # fmt: skip
+    print("\nper solver: median fps solve (finished solves), median objective vs best, results")
     for s in SOLVERS:
         mine = [r for r in rows if r["solver"] == s]
+        done = [r for r in mine if r["result"] != TIME_LIMIT]
         if mine:
-            print(f"  {s:7s} {np.median([r['fps_solve'] for r in mine]):8.1f} fps"
-                  f"  {100 * np.median([r['objective_rel'] for r in mine]):+.3f} %"
-                  f"  {sum(r['converged'] for r in mine)}/{len(mine)} converged")  # fmt: skip
+            fps = np.median([r["fps_solve"] for r in done]) if done else float("nan")
+            rel = np.median([r["objective_rel"] for r in done]) if done else float("nan")
+            counts = {
+                k: sum(r["result"] == k for r in mine)
+                for k in ("converged", "not converged", TIME_LIMIT)
+            }
+            print(f"  {s:7s} {fps:8.1f} fps  {100 * rel:+.3f} %  " + ", ".join(f"{v} {k}" for k, v in counts.items()))  # fmt: skip
 
 
 def print_stress_table(rows: list[dict]) -> None:
-    head = ["clip", "robot", "frames", "nlp fps", "nlp cpu fps", "mink fps", "mink cpu fps",
-            "converged", "windows", "retries", "kp err nlp / mink cm", "pen % nlp / mink",
-            "vel. viol. nlp / mink", "limit viol.", "slide max cm", "post lift mm"]  # fmt: skip
-    print("\n| " + " | ".join(head) + " |\n|" + "---|" * len(head))
+    _print_head(["clip", "robot", "frames", "nlp fps", "nlp cpu fps", "mink fps", "mink cpu fps",
+                 "converged", "windows", "retries", "kp err nlp / mink cm", "pen % nlp / mink",
+                 "vel. viol. nlp / mink", "limit viol.", "slide max cm", "post lift mm"])  # fmt: skip
     for i in range(0, len(rows), 2):
         a, b = rows[i], rows[i + 1]
         n_retry = sum(bool(x) for x in a["window_retries"])
@@ -315,21 +411,31 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=["qinglong", "unitree_g1"])
     ap.add_argument("--clips", nargs="+", default=list(CLIPS))
-    ap.add_argument("--sections", nargs="+", default=["shipped", "stress", "solvers", "official"],
-                    choices=["shipped", "stress", "solvers", "official"])  # fmt: skip
+    ap.add_argument("--sections", nargs="+", default=list(SECTIONS), choices=SECTIONS)
     ap.add_argument("--stress-clips", nargs="+", default=None, help="a subset of the stress set")
     ap.add_argument(
         "--max-seconds", type=float, default=None, help="cut each clip to its first N s"
     )
-    ap.add_argument("--compare-seconds", type=float, default=5.0,
-                    help="section solvers: cut each clip to its first N s")  # fmt: skip
+    ap.add_argument(
+        "--compare-seconds",
+        type=float,
+        default=1.0,
+        help="section solvers: cut each clip to its first N s",
+    )
+    ap.add_argument(
+        "--solver-budget",
+        type=float,
+        default=20.0,
+        help="section solvers: CPU seconds per solve before it is stopped",
+    )
+    ap.add_argument("--solvers-json", type=Path, default=ROOT / "benchmarks" / "retarget_solvers.json")  # fmt: skip
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "retarget_bench.json")
     args = ap.parse_args()
     rows = []
     tic = time.perf_counter()
     shipped = {c: load_clip(c, args.max_seconds) for c in args.clips}
     stress: dict = {}
-    if {"stress", "solvers"} & set(args.sections):
+    if {"stress", "workers", "solvers"} & set(args.sections):
         from benchmarks.stress_set import stress_set
 
         stress = stress_set(load_clip)
@@ -354,16 +460,24 @@ def main() -> None:
             stress_rows += r
             print(f"stress {clip:22s} {robot:11s} converged {r[0]['converged']} "
                   f"{r[0]['fps_cpu']:.0f} cpu fps (mink {r[1]['fps_cpu']:.0f})", flush=True)  # fmt: skip
+    workers_rows = []
+    for clip in [c for c in LONG_CLIPS if c in stress] if "workers" in args.sections else []:
+        for robot in args.robots:
+            workers_rows += workers_rows_of(robot, clip, stress[clip])
+            print(f"workers {clip:22s} {robot:11s} " + "  ".join(
+                f"{x['workers']}: {x['fps_solved']:.0f} fps wall {x['fps_cpu']:.0f} cpu fps"
+                for x in workers_rows[-2:]), flush=True)  # fmt: skip
     compare = []
     if "solvers" in args.sections:
         for clip, motion in {**shipped, **stress}.items():
             cut = _cut(motion, args.compare_seconds)
             for robot in args.robots:
-                r = solver_rows(robot, clip, cut)
+                r = solver_rows(robot, clip, cut, args.solver_budget)
                 compare += r
                 print(f"solvers {clip:22s} {robot:11s} " + "  ".join(
-                    f"{x['solver']}: {x['fps_solve']:.0f} fps obj {x['objective']:.5g} "
-                    f"viol/tol {x['max_violation_rel']:.2f} it {x['iterations']} conv {x['converged']}"
+                    f"{x['solver']}: {TIME_LIMIT}" if x["result"] == TIME_LIMIT else
+                    f"{x['solver']}: {x['fps_solve']:.1f} fps obj {x['objective']:.5g} "
+                    f"viol/tol {x['max_violation_rel']:.2f} it {x['iterations']} {x['result']}"
                     for x in r), flush=True)  # fmt: skip
     if "official" in args.sections and "qinglong" in args.robots:
         rows += official_rows()
@@ -387,13 +501,19 @@ def main() -> None:
                   f" ({r['max_joint_speed_joint']})")  # fmt: skip
     if stress_rows:
         print_stress_table(stress_rows)
+    if workers_rows:
+        print_workers_table(workers_rows)
     if compare:
         print_solver_table(compare)
-    args.json.write_text(json.dumps({"rows": rows, "stress": stress_rows, "solvers": compare,
-                                     "seconds": time.perf_counter() - tic,
-                                     "max_seconds": args.max_seconds,
-                                     "compare_seconds": args.compare_seconds}, indent=1, default=str))  # fmt: skip
-    print(f"\nwrote {args.json}")
+    if rows or stress_rows or workers_rows:
+        args.json.write_text(json.dumps({"rows": rows, "stress": stress_rows, "workers": workers_rows,
+                                         "seconds": time.perf_counter() - tic,
+                                         "max_seconds": args.max_seconds}, indent=1, default=str))  # fmt: skip
+        print(f"\nwrote {args.json}")
+    if compare:
+        args.solvers_json.write_text(json.dumps({"solvers": compare, "compare_seconds": args.compare_seconds,
+                                                 "budget_cpu_s": args.solver_budget}, indent=1, default=str))  # fmt: skip
+        print(f"wrote {args.solvers_json}")
 
 
 def _cut(m, seconds: float):  # noqa: ANN001, ANN202

@@ -150,15 +150,15 @@ def retarget_nlp(
     ``fatrop`` or ``ipopt``; ``solver_options`` are that solver's own options). ``workers`` > 1 solves segments of
     the clip in that many processes (``solver.windows``). ``backend``: an already built
     backend for this robot (a benchmark reuses one so that IPOPT's and fatrop's NLPs are
-    built once per window length, as within one long clip). ``seconds["cpu"]`` is this
-    process's CPU time: on a loaded machine it measures the per-core cost that wall time
-    does not. ``dynamics``: ``none`` (kinematic) or ``zmp`` (the ``zmp`` constraint family,
+    built once per window length, as within one long clip). ``seconds["cpu"]`` is the CPU time of
+    this process and of the workers it forked: on a loaded machine it measures the
+    per-core cost that wall time does not. ``dynamics``: ``none`` (kinematic) or ``zmp`` (the ``zmp`` constraint family,
     ``solver.zmp``, with the support polygon shrunk by ``zmp_margin_m``).
     ``self_collision``: the ``self_collision_m`` family (``solver.selfcollision``: every
     pair of the robot's collision geoms at least ``self_collision_margin_m`` apart; the
     ``banded`` solver only).
     """
-    cpu = time.process_time()
+    cpu = _cpu_seconds()
     w = {**DEFAULT_WEIGHTS, **(weights or {})}
     tic = time.perf_counter()
     targets = map_motion(motion, robot, fps, skeleton, mapping_overrides)
@@ -204,8 +204,16 @@ def retarget_nlp(
     clip = np.maximum(0.0, np.maximum(qpos[:, 7:] - lim.upper_rad, lim.lower_rad - qpos[:, 7:]))
     qpos[:, 7:] = np.clip(qpos[:, 7:], lim.lower_rad, lim.upper_rad)
     seconds = {"map": t_map, "nlp": t_nlp, "total": t_map + t_nlp,
-               "cpu": time.process_time() - cpu}  # this process only (not forked workers)  # fmt: skip
+               "cpu": _cpu_seconds() - cpu}  # fmt: skip
     return Result(qpos, targets, contact, stats, seconds, max_violation, Repair(lift, clip), cost)
+
+
+def _cpu_seconds() -> float:
+    """CPU time of this process and of its finished (joined) child processes, s."""
+    import resource
+
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + ch.ru_utime + ch.ru_stime
 
 
 def lift_to_ground(fm: Any, x: np.ndarray, P: np.ndarray, margin_m: float = 1e-4) -> np.ndarray:

@@ -145,6 +145,10 @@ class Fatrop:
         self.fm, self.options = fm_sx, {**FATROP_DEFAULTS, **(options or {})}
         self._solvers: dict[tuple[int, int], FatropSolver] = {}
 
+    def prepare(self, w: int, effort: int = 1) -> None:
+        """Build the solver of ``w``-frame windows now (a benchmark times solves apart)."""
+        self._solver(w, effort)
+
     def _solver(self, w: int, effort: int) -> FatropSolver:
         if (w, effort) not in self._solvers:
             opts = {**self.options, "max_iter": int(self.options["max_iter"]) * effort}

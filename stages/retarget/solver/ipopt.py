@@ -167,6 +167,10 @@ class Ipopt:
         self.fm, self.options, self.zm = fm, {**IPOPT_DEFAULTS, **(options or {})}, zm
         self._solvers: dict[tuple[int, int], WindowSolver] = {}
 
+    def prepare(self, w: int, effort: int = 1) -> None:
+        """Build the solver of ``w``-frame windows now (a benchmark times solves apart)."""
+        self._solver(w, effort)
+
     def _solver(self, w: int, effort: int) -> WindowSolver:
         if (w, effort) not in self._solvers:
             opts = dict(self.options)

@@ -100,15 +100,19 @@ def batched_frame_solve(
     H, g = _sym_batch(H), g[:, :, 0]
     cost = 0.5 * np.einsum("ti,ti->t", r[:, :, 0], r[:, :, 0])
     lam_t = np.full(w, lam)
-    d = np.arange(nx)
     for _ in range(iterations):
         A = H.copy()
-        A[:, d, d] += lam_t[:, None] * (H[:, d, d] + 1e-6)
-        dx = -np.linalg.solve(A, g[:, :, None])[:, :, 0]
-        Xn = np.clip(X + dx, lower, upper)
+        diag = A.reshape(w, nx * nx)[:, :: nx + 1]  # a view of every frame's diagonal
+        diag += lam_t[:, None] * (diag + 1e-6)
+        dx = np.linalg.solve(A, g[:, :, None])[:, :, 0]
+        Xn = np.clip(X - dx, lower, upper)
         rn, Hn, gn = evaluate_full(fm, Xn, P)[:3]
         cn = 0.5 * np.einsum("ti,ti->t", rn[:, :, 0], rn[:, :, 0])
         ok = cn < cost
+        if ok.all():  # the common case: no masked copies
+            X, H, g, cost = Xn, _sym_batch(Hn), gn[:, :, 0], cn
+            lam_t = np.maximum(lam_t / 3.0, 1e-7)
+            continue
         X[ok], H[ok], g[ok], cost[ok] = Xn[ok], _sym_batch(Hn[ok]), gn[ok, :, 0], cn[ok]
         lam_t = np.where(ok, np.maximum(lam_t / 3.0, 1e-7), lam_t * 5.0)
     return X
@@ -117,6 +121,6 @@ def batched_frame_solve(
 def _sym_batch(h_triu: np.ndarray) -> np.ndarray:
     """(W, n, n) upper triangles -> symmetric matrices."""
     h = h_triu + h_triu.transpose(0, 2, 1)
-    d = np.arange(h.shape[1])
-    h[:, d, d] *= 0.5
+    n = h.shape[1]
+    h.reshape(len(h), n * n)[:, :: n + 1] *= 0.5
     return h

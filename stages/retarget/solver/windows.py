@@ -179,35 +179,20 @@ def solve_window(
     status, viol, detail = best.status, best.violation, best.info.detail
     free = end - start - n_fixed - n_fixed_tail
     if status != CONVERGED and split and free >= 2 * MIN_RETRY_WINDOW:
+        # Two windows: the first holds the leading frames, the second the first one's
+        # last frames (continuity) and the trailing ones.
         names.append(RETRIES[2])
         x_out[start:end] = X0
-        parts = _solve_halves(pr, backend, x_out, start, end, n_fixed, n_fixed_tail, warm)
+        mid, context = start + n_fixed + free // 2, max(n_fixed, 1)
+        halves = ((start, mid, n_fixed, 0), (mid - context, end, context, n_fixed_tail))
+        parts = [solve_window(pr, backend, x_out, a, b, k0, k1, None, warm, split=False)[1]
+                 for a, b, k0, k1 in halves]  # fmt: skip
         iterations += sum(p.iterations for p in parts)
         seconds += sum(p.seconds for p in parts)
         worst = max(parts, key=lambda p: p.status != CONVERGED)
         status, detail, state = worst.status, worst.detail, None
         viol = {k: max(p.max_violation[k] for p in parts) for k in viol}
     return state, WindowStats(start, end, status, iterations, seconds, tuple(names), viol, detail)
-
-
-def _solve_halves(
-    pr: Problem,
-    backend: Backend,
-    x_out: np.ndarray,
-    start: int,
-    end: int,
-    n_fixed: int,
-    n_fixed_tail: int,
-    warm: WarmStart,
-) -> list[WindowStats]:
-    """Frames [start, end) as two windows: the first holds the leading frames, the second
-    the first one's last frames (continuity) and the trailing ones."""
-    mid = start + n_fixed + (end - start - n_fixed - n_fixed_tail) // 2
-    context = max(n_fixed, 1)
-    _, a = solve_window(pr, backend, x_out, start, mid, n_fixed, 0, None, warm, split=False)
-    b0 = mid - context
-    _, b = solve_window(pr, backend, x_out, b0, end, context, n_fixed_tail, None, warm, split=False)
-    return [a, b]
 
 
 def segments(t_total: int, workers: int, pad: int) -> list[tuple[int, int, int, int]]:

@@ -1,16 +1,20 @@
 """Fidelity benchmark: does the retarget look like the human? NLP vs the mink baseline.
 
     python benchmarks/fidelity_bench.py                       # every shipped clip, both robots
+    python benchmarks/fidelity_bench.py --stress              # and the stress set
     python benchmarks/fidelity_bench.py --robots unitree_g1 --clips goose_step --json out.json
 
 Per clip and robot, in one run: the whole-trajectory NLP (``retarget_nlp``, default
 weights) and mink (``retarget_mink``) on the same mapping, scored by the same
 ``trajectory_metrics`` (docs/metrics.md): limb-direction error per limb and overall (deg),
 upper-arm abduction offset, foot lift ratio, self-collision frames, and the hard
-constraints (limits, velocity, penetration). The goal columns of issue 14: overall error
-no worse than mink's, no limb worse by more than 1 deg, lift ratio within 10 % of 1
-(``-`` when the human's feet do not lift), and >= 300 output frames per CPU second
-(``cpu fps``: this process's CPU time, the per-core cost on a shared machine).
+constraints (limits, velocity, penetration) with the NLP's convergence. The goal columns of
+issue 14: overall error no worse than mink's, no limb worse by more than 1 deg, lift ratio
+within 10 % of 1 (``-`` when the human's feet do not lift), and >= 300 output frames per CPU
+second (``cpu fps``: this process's CPU time, the per-core cost on a shared machine); of
+issue 13: converged, keypoint error no worse than mink's by more than 1 cm. ``--stress``
+adds every clip of the stress set (``benchmarks/stress_set.py``), none of which any weight
+was chosen on.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from retarget_bench import CLIPS, load_clip  # noqa: E402
 LIMB_GAP_DEG = 1.0  # a limb may be at most this much worse than mink's
 LIFT_TOL = 0.10  # |lift ratio - 1| at most this
 FPS_GOAL = 300.0
+KP_GAP_M = 0.01  # keypoint error at most this much above mink's (issue 13)
 
 
 def run(robot, clip: str, motion) -> list[dict]:
@@ -41,6 +46,7 @@ def run(robot, clip: str, motion) -> list[dict]:
     from stages.retarget.metrics import trajectory_metrics
     from stages.retarget.mink_ik import retarget_mink
     from stages.retarget.solve import base_reference, retarget_nlp
+    from stages.retarget.stage import convergence_metrics
 
     res = retarget_nlp(motion, robot, 30.0)
     q_ref, base = base_reference(robot, res.targets)
@@ -54,7 +60,8 @@ def run(robot, clip: str, motion) -> list[dict]:
                    fps_solved=qpos.shape[0] / max(seconds, 1e-9))  # fmt: skip
         rows.append(row)
     rows[0].update(fps_cpu=res.qpos.shape[0] / max(res.seconds["cpu"], 1e-9),
-                   iterations=sum(w.iterations for w in res.windows))  # fmt: skip
+                   iterations=sum(w.iterations for w in res.windows),
+                   **convergence_metrics(res, robot))  # fmt: skip
     nlp, mink = rows
     gaps = {k: v - mink["limb_dir_err_deg"][k] for k, v in nlp["limb_dir_err_deg"].items()}
     lift = nlp["foot_lift_ratio"]
@@ -64,6 +71,8 @@ def run(robot, clip: str, motion) -> list[dict]:
         "limbs_within_1deg": all(v <= LIMB_GAP_DEG for k, v in gaps.items() if k != "overall"),
         "lift_within_10pct": None if lift is None else abs(lift - 1.0) <= LIFT_TOL,
         "fps_ge_300": nlp["fps_cpu"] >= FPS_GOAL,
+        "converged": nlp["converged"],
+        "kp_within_1cm": nlp["keypoint_err_mean_m"] - mink["keypoint_err_mean_m"] <= KP_GAP_M,
     }
     return rows
 
@@ -89,7 +98,9 @@ def table(rows: list[dict]) -> str:
             "limbs" if g["limbs_within_1deg"] else f"LIMB+{g['worst_limb_gap_deg']:.1f}",
             {None: "", True: "lift", False: "LIFT"}[g["lift_within_10pct"]],
             "fps" if g["fps_ge_300"] else "FPS",
-        ])  # fmt: skip
+            "" if g["converged"] else "UNCONVERGED",
+            "" if g["kp_within_1cm"] else "KP",
+        ]).strip()  # fmt: skip
         out.append("| " + " | ".join([
             r["clip"], r["robot"], r["method"], f"{r['fps_solved']:.0f}",
             f"{r['fps_cpu']:.0f}" if "fps_cpu" in r else "", str(r.get("iterations", "")),
@@ -107,22 +118,37 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=["qinglong", "unitree_g1"])
     ap.add_argument("--clips", nargs="+", default=list(CLIPS), choices=list(CLIPS))
+    ap.add_argument("--stress", action="store_true", help="also every clip of the stress set")
     ap.add_argument("--max-seconds", type=float, default=None)
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "fidelity_bench.json")
     args = ap.parse_args()
     from stages.robot import load_robot
 
+    motions = {clip: load_clip(clip, args.max_seconds) for clip in args.clips}
+    shipped = set(motions)
+    if args.stress:
+        from stress_set import stress_set
+
+        motions.update(stress_set(load_clip))
     rows = []
     for name in args.robots:
         robot = load_robot(name)
-        for clip in args.clips:
-            rows += run(robot, clip, load_clip(clip, args.max_seconds))
+        for clip, motion in motions.items():
+            rows += run(robot, clip, motion)
+            for r in rows[-2:]:
+                r["set"] = "shipped" if clip in shipped else "stress"
             print(table(rows[-2:]).splitlines()[-2:], flush=True)
-    print("\n" + table(rows))
-    nlp = [r for r in rows if r["method"] == "nlp"]
-    for key in ("overall_le_mink", "limbs_within_1deg", "lift_within_10pct", "fps_ge_300"):
-        vals = [r["goals"][key] for r in nlp if r["goals"][key] is not None]
-        print(f"{key}: {sum(vals)} of {len(vals)}")
+    for part in ("shipped", "stress"):
+        sel = [r for r in rows if r["set"] == part]
+        if not sel:
+            continue
+        print(f"\n{part}:\n" + table(sel))
+        nlp = [r for r in sel if r["method"] == "nlp"]
+        for key in nlp[0]["goals"]:
+            if key == "worst_limb_gap_deg":
+                continue
+            vals = [r["goals"][key] for r in nlp if r["goals"][key] is not None]
+            print(f"{part} {key}: {sum(vals)} of {len(vals)}")
     args.json.write_text(json.dumps(rows, indent=1, default=float) + "\n")
     print(f"wrote {args.json}")
     return 0

@@ -1,16 +1,17 @@
 """Peer benchmark: holosoma-retargeting (Amazon FAR's OmniRetarget implementation) onto G1,
 scored by our metrics beside our whole-trajectory retarget and the mink baseline.
 
-    python benchmarks/holosoma_bench.py                        # every shipped clip, first 3 s
-    python benchmarks/holosoma_bench.py --seconds 2 --clips goose_step 01_01 --json out.json
+    python benchmarks/holosoma_bench.py                        # every shipped clip, first 2 s
+    python benchmarks/holosoma_bench.py --seconds 0 --clips goose_step --json out.json  # whole clip
 
 The peer runs in its own virtual environment (``$MOTIONFORGE_CACHE`` or
 ``~/.cache/motionforge``, folder ``holosoma-venv``), created on first use with
 ``holosoma-retargeting==0.1.0``, ``mujoco==3.3.7`` (with mujoco >= 3.12, which pip picks by
 default, it silently optimises only the floating base: a joint-type test fails on numpy
 integers) and the CPU torch wheel when pip can find one (else the default wheel). If it
-cannot be set up or run, the script prints why (the failing command and its last output
-lines) and exits 2.
+cannot be set up, the script prints why (the failing command and its last output lines)
+and exits 2; a clip the peer fails on is reported (why, in the table and the JSON) and the
+other clips are still scored.
 
 Input: our ingest of each clip, resampled to 30 fps (the peer assumes 30), written in the
 peer's ``lafan`` layout: (T, 22, 3) joint positions in its y-up convention (our world
@@ -23,8 +24,13 @@ no role names, are placed along the pelvis -> mid-shoulder line at LAFAN's propo
 Scores: the same ``trajectory_metrics`` on the same human (fidelity: limb directions, foot
 lift; self-collision; floor penetration; joint limits and speed; jerk). The keypoint error
 is against OUR scaled targets, which the peer does not track (it has its own scale), so it
-is printed for ours and mink only. The peer is slow (~1 output frame/s: one cvxpy problem
-per SQP iteration), hence the short clips.
+is printed for ours and mink only.
+
+Why excerpts: the peer solves a new cvxpy/Clarabel problem per SQP iteration, ~10 per frame
+(50 on the first): ~1.2 output frames/s on a quiet core (issue 14), 0.04-0.14 measured here on
+the shared 2-core machine (7-26 min per 61-frame excerpt). The six shipped clips are 2748
+frames at 30 fps: 38 min of one quiet core, 5-19 h here. So the default is the first 2 s of
+every clip (``--seconds 0``: whole clips, for a machine that has the hours).
 """
 
 from __future__ import annotations
@@ -148,7 +154,8 @@ def lafan_layout(motion, fps: float = 30.0) -> np.ndarray:
 
 
 def run_peer(py: Path, clips: dict[str, object], seconds_cap: float) -> dict[str, dict]:
-    """Run the peer on every clip; clip -> {qpos (T, 36) in its MuJoCo order, seconds, ...}.
+    """Run the peer on every clip; clip -> {qpos (T, 36) in its MuJoCo order, seconds, ...},
+    or {"error": why} for a clip the peer failed on (or ran past ``seconds_cap`` on).
 
     Each clip's result is kept under ``RUNS`` keyed by a hash of the peer's input and
     version, so rescoring (our metrics changed) does not re-run a peer at ~1 frame/s.
@@ -159,31 +166,51 @@ def run_peer(py: Path, clips: dict[str, object], seconds_cap: float) -> dict[str
     keys = {name: hashlib.sha1(PEER.encode() + PINS[0].encode() + a.tobytes()).hexdigest()[:16]
             for name, a in layouts.items()}  # fmt: skip
     todo = [name for name in clips if not (RUNS / f"{keys[name]}.npz").is_file()]
+    errors: dict[str, str] = {}
     for name in todo:  # one peer process per clip: each result is kept as soon as it exists
-        with tempfile.TemporaryDirectory() as tmp:
-            data, out = Path(tmp, "data"), Path(tmp, "out")
-            data.mkdir()
-            np.save(data / f"{name}.npy", layouts[name])
-            arg = json.dumps({"tasks": [name], "data": str(data), "out": str(out)})
-            stdout = _run([str(py), "-c", WORKER, arg], f"running holosoma-retargeting on {name}",
-                          timeout=seconds_cap)  # fmt: skip
-            line = next((x for x in stdout.splitlines() if x.startswith("HOLOSOMA_RESULT ")), None)
-            if line is None:
-                raise PeerUnavailable(f"{name}: the peer ran but printed no result line")
-            meta = json.loads(line.split(" ", 1)[1])
-            RUNS.mkdir(parents=True, exist_ok=True)
-            np.savez(RUNS / f"{keys[name]}.npz", qpos=np.load(out / f"{name}.npz")["qpos"],
-                     seconds=meta["seconds"][name], joint_names=meta["joint_names"],
-                     qpos_adr=meta["qpos_adr"], mujoco=meta["mujoco"])  # fmt: skip
-        print(f"holosoma: {name} done ({meta['seconds'][name]:.0f} s)", flush=True)
-    runs = {name: np.load(RUNS / f"{keys[name]}.npz") for name in clips}
-    return {
+        try:
+            meta = _run_one(py, name, layouts[name], RUNS / f"{keys[name]}.npz", seconds_cap)
+        except subprocess.TimeoutExpired as exc:
+            errors[name] = f"the peer ran past --timeout {exc.timeout:.0f} s"
+        except PeerUnavailable as exc:  # "<what> failed (exit n): <cmd>", then the output tail
+            lines = str(exc).splitlines()
+            errors[name] = lines[0].split(": ", 1)[0] + (f": {lines[-1]}" if len(lines) > 1 else "")
+        if name in errors:
+            print(f"holosoma: {name} failed: {errors[name]}", flush=True)
+        else:
+            print(f"holosoma: {name} done ({meta['seconds'][name]:.0f} s)", flush=True)
+    runs = {name: np.load(RUNS / f"{keys[name]}.npz") for name in clips if name not in errors}
+    out: dict[str, dict] = {name: {"error": why} for name, why in errors.items()}
+    out.update({
         name: {"qpos": r["qpos"], "seconds": float(r["seconds"]),
                "joint_names": [str(j) for j in r["joint_names"]],
                "qpos_adr": [int(a) for a in r["qpos_adr"]], "mujoco": str(r["mujoco"]),
                "cached": name not in todo}
         for name, r in runs.items()
-    }  # fmt: skip
+    })  # fmt: skip
+    return out
+
+
+def _run_one(py: Path, name: str, layout: np.ndarray, result: Path, seconds_cap: float) -> dict:
+    """One peer process on one clip; its qpos and timing saved to ``result``; its metadata."""
+    with tempfile.TemporaryDirectory() as tmp:
+        data, out = Path(tmp, "data"), Path(tmp, "out")
+        data.mkdir()
+        np.save(data / f"{name}.npy", layout)
+        arg = json.dumps({"tasks": [name], "data": str(data), "out": str(out)})
+        stdout = _run([str(py), "-c", WORKER, arg], f"running holosoma-retargeting on {name}",
+                      timeout=seconds_cap)  # fmt: skip
+        line = next((x for x in stdout.splitlines() if x.startswith("HOLOSOMA_RESULT ")), None)
+        if line is None:
+            raise PeerUnavailable(f"{name}: the peer ran but printed no result line")
+        meta = json.loads(line.split(" ", 1)[1])
+        RUNS.mkdir(parents=True, exist_ok=True)
+        part = result.with_name(f"{result.stem}.{os.getpid()}.part.npz")
+        np.savez(part, qpos=np.load(out / f"{name}.npz")["qpos"], seconds=meta["seconds"][name],
+                 joint_names=meta["joint_names"], qpos_adr=meta["qpos_adr"],
+                 mujoco=meta["mujoco"])  # fmt: skip
+        os.replace(part, result)  # never a half-written result in the cache
+    return meta
 
 
 def to_our_qpos(robot, peer: dict) -> np.ndarray:
@@ -208,8 +235,9 @@ def score(robot, qpos, res, method: str, seconds: float) -> dict:
     return row
 
 
-COLUMNS = ("fps", "dir err", "up.arm L/R", "forearm L/R", "abd. off L/R", "lift", "self-coll %",
-           "pen %", "lim viol", "vel viol", "jerk", "kp err cm")  # fmt: skip
+COLUMNS = ("fps", "dir err", "up.arm L/R", "forearm L/R", "thigh L/R", "shin L/R", "trunk",
+           "abd. off L/R", "lift", "self-coll %", "pen %", "lim viol", "vel viol", "jerk",
+           "kp err cm")  # fmt: skip
 
 
 def cells(row: dict) -> list[str]:
@@ -221,6 +249,9 @@ def cells(row: dict) -> list[str]:
         f"{d['overall']:.1f}",
         f"{d['left_upper_arm']:.1f}/{d['right_upper_arm']:.1f}",
         f"{d['left_forearm']:.1f}/{d['right_forearm']:.1f}",
+        f"{d['left_thigh']:.1f}/{d['right_thigh']:.1f}",
+        f"{d['left_shin']:.1f}/{d['right_shin']:.1f}",
+        f"{d['trunk']:.1f}",
         "/".join("-" if ab[s] is None else f"{ab[s]:+.1f}" for s in ("left", "right")),
         "-" if lift is None else f"{lift:.2f}",
         f"{row['self_collision_frames_pct']:.0f}",
@@ -235,7 +266,8 @@ def cells(row: dict) -> list[str]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clips", nargs="+", default=list(CLIPS), choices=list(CLIPS))
-    ap.add_argument("--seconds", type=float, default=3.0, help="first seconds of each clip")
+    ap.add_argument("--seconds", type=float, default=2.0,
+                    help="first seconds of each clip (0: the whole clip)")  # fmt: skip
     ap.add_argument("--timeout", type=float, default=3600.0, help="peer run cap per clip, s")
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "holosoma_bench.json")
     args = ap.parse_args()
@@ -246,19 +278,21 @@ def main() -> int:
     from stages.robot import load_robot
 
     robot = load_robot("unitree_g1")
-    clips = {c: load_clip(c, args.seconds) for c in args.clips}
+    clips = {c: load_clip(c, args.seconds or None) for c in args.clips}
     try:
         py = venv_python()
         t0 = time.perf_counter()
         peer = run_peer(py, clips, args.timeout)
-        fresh = [c for c, r in peer.items() if not r["cached"]]
+        fresh = [c for c, r in peer.items() if not r.get("cached", True)]
         print(f"holosoma: {len(fresh)} clips run ({time.perf_counter() - t0:.0f} s), "
               f"{len(peer) - len(fresh)} from {RUNS}", flush=True)  # fmt: skip
     except (PeerUnavailable, subprocess.TimeoutExpired) as exc:
         print(f"holosoma-retargeting cannot run here: {exc}", file=sys.stderr)
         return 2
-    rows = []
+    rows, failed = [], {c: r["error"] for c, r in peer.items() if "error" in r}
     for name, motion in clips.items():
+        if name in failed:
+            continue
         res = retarget_nlp(motion, robot, 30.0)
         q_ref, base = base_reference(robot, res.targets)
         mk = retarget_mink(
@@ -276,8 +310,11 @@ def main() -> int:
     print("\n| " + " | ".join(head) + " |\n|" + "---|" * len(head))
     for r in rows:
         print(f"| {r['clip']} ({r['frames']} fr) | {r['method']} | " + " | ".join(cells(r)) + " |")
-    meta = {"seconds_per_clip": args.seconds, "peer": PEER, "peer_mujoco": peer[args.clips[0]]["mujoco"],
-            "rows": rows}  # fmt: skip
+    for name, why in failed.items():
+        print(f"| {name} | holosoma | cannot run: {why} |")
+    ok = [r for r in peer.values() if "error" not in r]
+    meta = {"seconds_per_clip": args.seconds, "peer": PEER,
+            "peer_mujoco": ok[0]["mujoco"] if ok else None, "failed": failed, "rows": rows}  # fmt: skip
     args.json.write_text(json.dumps(meta, indent=1, default=float) + "\n")
     print(f"\nwrote {args.json}")
     return 0

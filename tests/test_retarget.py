@@ -194,6 +194,51 @@ def test_frame_model_matches_pinocchio_and_fd(robots: dict, rname: str) -> None:
     )
 
 
+def test_direction_residual_is_the_limb_angle(robots: dict) -> None:
+    """The limb-direction rows: 0 when the targets are the robot's own keypoints (Pinocchio
+    FK), and 2 sqrt(w) sin(theta / 2) when one target segment is turned by theta."""
+    from stages.retarget.compiled import compiled_frame_model
+    from stages.retarget.fidelity import LIMB_SEGMENTS
+    from stages.retarget.frame_model import pack_params, positions_only
+    from stages.retarget.mapping import ORIENTED
+    from stages.robot.kinematics import kinematics
+
+    robot = robots["unitree_g1"]
+    fm = compiled_frame_model(robot)
+    kin = kinematics(robot)
+    rng = np.random.default_rng(3)
+    lim = robot.limits
+    joints = rng.uniform(lim.lower_rad, lim.upper_rad)
+    pos = kin.keypoints(kin.q(joints, np.array([0.1, -0.2, 0.8]), np.array([1.0, 0, 0, 0])))
+    names = list(robot.keypoint_names)
+    K, M = len(names), len(ORIENTED)
+    x = np.concatenate([[0.1, -0.2, 0.8], np.zeros(3), joints])
+
+    def rows(targets: np.ndarray, w_dir: float) -> np.ndarray:
+        P = pack_params(targets[None], np.tile(np.eye(3), (1, M, 1, 1)), np.array([[1.0, 0, 0, 0]]),
+                        np.zeros(K), np.zeros(M), np.zeros(M), 0.0, 0.0, w_dir)  # fmt: skip
+        r = np.asarray(fm.residual(x, P[:, 0])).ravel()
+        assert np.all(np.asarray(fm.residual(x, positions_only(P.T)[0])).ravel() == 0.0)
+        return r[3 * K + 9 * M : 3 * K + 9 * M + 3 * len(LIMB_SEGMENTS)].reshape(-1, 3)
+
+    w = 16.0
+    assert np.abs(rows(pos.positions_m, w)).max() < 1e-9
+    limb = list(LIMB_SEGMENTS).index("left_forearm")
+    a, b = (names.index(k) for k in LIMB_SEGMENTS["left_forearm"])
+    theta = np.radians(30.0)
+    v = pos.positions_m[b] - pos.positions_m[a]
+    axis = np.cross(v, [0.2, 0.3, 1.0])
+    axis /= np.linalg.norm(axis)
+    turned = v * np.cos(theta) + np.cross(axis, v) * np.sin(theta)  # axis is normal to v
+    targets = pos.positions_m.copy()
+    targets[b] = targets[a] + 1.7 * turned  # longer than the robot's: only the direction counts
+    r = rows(targets, w)
+    assert np.linalg.norm(r[limb]) == pytest.approx(2 * np.sqrt(w) * np.sin(theta / 2), rel=1e-9)
+    ends = [(names.index(p_), names.index(c)) for p_, c in LIMB_SEGMENTS.values()]
+    moved = [i for i, pair in enumerate(ends) if b in pair]
+    assert np.abs(np.delete(r, moved, axis=0)).max() < 1e-9
+
+
 # ---------------------------------------------------------------- NLP
 
 

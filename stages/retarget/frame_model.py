@@ -5,7 +5,10 @@ The whole-trajectory NLP is T copies of one small problem coupled only by linear
 non-linear lives in per-frame SX functions that the NLP maps over frames:
 
 * ``residual(x, p) -> r``: weighted keypoint position errors, oriented-keypoint rotation
-  errors (Frobenius), a pull to the rest pose and to the reference base orientation;
+  errors (columns of R - R_target: the x and y axes, and the up axis weighted apart),
+  limb-direction errors (the unit vectors of the limb segments of
+  ``fidelity.LIMB_SEGMENTS``, robot minus target), a pull to the rest pose and to the
+  reference base orientation;
 * ``gn(x, p) -> (r, J, H)``: the same with its Jacobian and the Gauss-Newton block
   ``H = J^T J`` (the NLP's Hessian is these blocks plus the constant smoothness block);
 * ``grad(x, p) -> (f, J^T r)``: the frame's cost ``0.5 |r|^2`` and its gradient;
@@ -24,8 +27,9 @@ Frame variables ``x = [base xyz (3), w (3), joints (n)]``; the base orientation 
 reference quaternion (a parameter: the mapped human torso orientation) times the
 non-normalised quaternion ``[1, w/2]``, which is smooth for every w and needs no norm
 constraint. Per-frame parameters ``p = [q_ref wxyz (4), targets (3K), target rotations
-(9M), sqrt position weights (K), sqrt rotation weights (M), sqrt rest weight, sqrt base
-weight]``; weights are parameters so that one compiled function serves every weighting.
+(9M), sqrt position weights (K), sqrt rotation weights of the x, y axes (M) and of the up
+axis (M), sqrt rest weight, sqrt base weight, sqrt limb-direction weight]``; weights are parameters so that one compiled function
+serves every weighting. The direction weight is the last parameter (``positions_only``).
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from typing import Any, NamedTuple
 import casadi as ca
 import numpy as np
 
+from stages.retarget.fidelity import LIMB_SEGMENTS
 from stages.retarget.mapping import ORIENTED
 
 #: Keypoints kept above the floor besides the soles (their bodies' collision radius, m).
@@ -141,7 +146,7 @@ def param_layout(n_keypoints: int) -> dict[str, slice]:
     """Slices of the per-frame parameter vector."""
     k, m = n_keypoints, len(ORIENTED)
     sizes = [("q_ref", 4), ("pos", 3 * k), ("rot", 9 * m), ("w_pos", k), ("w_rot", m),
-             ("w_rest", 1), ("w_base", 1)]  # fmt: skip
+             ("w_up", m), ("w_rest", 1), ("w_base", 1), ("w_dir", 1)]  # fmt: skip
     out, i = {}, 0
     for name, size in sizes:
         out[name] = slice(i, i + size)
@@ -167,7 +172,7 @@ def build_frame_model(robot: Any) -> FrameModel:
     # Substitute the kinematics' q symbol by our expression of x (one flat SX graph).
     kp_pos = ca.substitute(ck.keypoint_positions(ck.q), ck.q, q)  # (3, K)
     kp_rot = ca.substitute(ck.keypoint_rotations(ck.q), ck.q, q)  # (3, 3K)
-    w_pos, w_rot = p[lay["w_pos"]], p[lay["w_rot"]]
+    w_pos, w_rot, w_up = p[lay["w_pos"]], p[lay["w_rot"]], p[lay["w_up"]]
     target = ca.reshape(p[lay["pos"]], 3, k)
     res = [ca.reshape((kp_pos - target) * ca.repmat(w_pos.T, 3, 1), -1, 1)]
     rot_t = p[lay["rot"]]
@@ -175,7 +180,21 @@ def build_frame_model(robot: Any) -> FrameModel:
         j = names.index(kp)
         R = kp_rot[:, 3 * j : 3 * j + 3]
         Rt = ca.reshape(rot_t[9 * i : 9 * i + 9], 3, 3)
-        res.append(w_rot[i] * ca.reshape(R - Rt, -1, 1))
+        # The up axis (z column: tilt) and the x, y columns (heading and tilt) weighted
+        # apart; equal weights give the Frobenius norm of R - Rt.
+        res.append(w_rot[i] * ca.reshape(R[:, 0:2] - Rt[:, 0:2], -1, 1))
+        res.append(w_up[i] * (R[:, 2] - Rt[:, 2]))
+    # Limb directions (the segments of the fidelity metric): robot unit vector minus the
+    # target's, |.| = 2 sin(angle / 2). Both are normalised by their own length: a robot
+    # segment between two keypoints changes length where the joint axes do not meet at the
+    # keypoints (Qinglong's hip -> knee by up to 25 % with hip roll and yaw).
+    for a, b in LIMB_SEGMENTS.values():
+        ia, ib = names.index(a), names.index(b)
+        seg_r = kp_pos[:, ib] - kp_pos[:, ia]
+        seg_t = target[:, ib] - target[:, ia]
+        unit_r = seg_r / ca.sqrt(ca.sumsqr(seg_r) + 1e-12)
+        unit_t = seg_t / ca.sqrt(ca.sumsqr(seg_t) + 1e-12)
+        res.append(p[lay["w_dir"]] * (unit_r - unit_t))
     rest = ca.DM(robot.rest_pose)
     res.append(p[lay["w_rest"]] * (x[6:] - rest))
     res.append(p[lay["w_base"]] * x[3:6])
@@ -226,14 +245,23 @@ def frame_model(robot: Any) -> FrameModel:
     return robot.derived(build_frame_model)
 
 
+def positions_only(P: np.ndarray) -> np.ndarray:
+    """Per-frame parameters (W, n_param) with the limb-direction weight (the last) set to 0."""
+    out = P.copy()
+    out[:, -1] = 0.0
+    return out
+
+
 def pack_params(
     targets_pos_m: np.ndarray,
     targets_rot: np.ndarray,
     q_ref_wxyz: np.ndarray,
     w_pos: np.ndarray,
     w_rot: np.ndarray,
+    w_up: np.ndarray,
     w_rest: float,
     w_base: float,
+    w_dir: float = 0.0,
 ) -> np.ndarray:
     """Per-frame parameter matrix (n_param, T) from targets and (non-sqrt) weights."""
     t = targets_pos_m.shape[0]
@@ -243,7 +271,9 @@ def pack_params(
         targets_rot.transpose(0, 1, 3, 2).reshape(t, -1),  # column-major 3x3 per rotation
         np.broadcast_to(np.sqrt(w_pos), (t, len(w_pos))),
         np.broadcast_to(np.sqrt(w_rot), (t, len(w_rot))),
+        np.broadcast_to(np.sqrt(w_up), (t, len(w_up))),
         np.full((t, 1), np.sqrt(w_rest)),
         np.full((t, 1), np.sqrt(w_base)),
+        np.full((t, 1), np.sqrt(w_dir)),
     ]
     return np.ascontiguousarray(np.concatenate(cols, axis=1).T)

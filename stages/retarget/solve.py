@@ -40,12 +40,22 @@ DEFAULT_WEIGHTS: dict[str, float] = {
     "base_rotation": 0.01,
     "acceleration": 2e-5,
     "base_acceleration": 2e-5,
+    "direction": 20.0,
 }
 KEYPOINT_SCALE: dict[str, float] = {
     "pelvis": 2.0, "chest": 1.0, "head": 0.3,
     "left_shoulder": 0.5, "right_shoulder": 0.5, "left_elbow": 1.0, "right_elbow": 1.0,
     "left_hand": 2.0, "right_hand": 2.0, "left_hip": 0.5, "right_hip": 0.5,
     "left_knee": 1.0, "right_knee": 1.0, "left_foot": 4.0, "right_foot": 4.0,
+}  # fmt: skip
+#: ``rotation`` multiplied per oriented keypoint, on the x and y axes (heading and tilt); the
+#: up axis (tilt alone) keeps the full weight. The feet at 0.1: the human foot frame (toe,
+#: ankle, shin) points the toes where the robot's 2-dof ankle cannot (toe-out against the
+#: knee plane), and at full weight the solver turned the leg after the foot, so the thigh
+#: and shin left the human's directions (docs/retargeting.md, "Fidelity to the human";
+#: chosen by leave-one-out).
+HEADING_SCALE: dict[str, float] = {
+    "pelvis": 1.0, "chest": 1.0, "left_foot": 0.1, "right_foot": 0.1,
 }  # fmt: skip
 
 
@@ -120,9 +130,10 @@ def make_params(
     w_pos = np.array(
         [weights["position"] * KEYPOINT_SCALE.get(k, 1.0) for k in robot.keypoint_names]
     )
-    w_rot = np.full(len(ORIENTED), weights["rotation"])
-    P = pack_params(targets.positions_m, targets.rotations, q_ref, w_pos, w_rot,
-                    weights["rest"], weights["base_rotation"])  # fmt: skip
+    w_up = np.full(len(ORIENTED), weights["rotation"])
+    w_rot = w_up * np.array([HEADING_SCALE.get(k, 1.0) for k in ORIENTED])
+    P = pack_params(targets.positions_m, targets.rotations, q_ref, w_pos, w_rot, w_up,
+                    weights["rest"], weights["base_rotation"], weights["direction"])  # fmt: skip
     return P, q_ref
 
 

@@ -14,6 +14,12 @@ iteration). Rules:
   the start respects the velocity limits as the solution must. Near a singular arm pose
   the unbounded IK step jumps branches in one frame; the box forbids that. Chunks are
   short because the box of the k-th frame is k times wider.
+* Branch first: the clip's first frame is solved from the rest pose by the keypoint
+  positions alone, then with every term. A limb-direction residual pulls a limb toward
+  the human's direction by the shortest rotation, which from the rest pose can fold an
+  arm through its joint limits into a branch the later frames inherit (G1 01_01: left
+  shoulder yaw, elbow and both wrist joints on their limits, upper arm 20 deg off the
+  human's for the whole clip); the positions choose the branch mink's IK would.
 * Off the limits: each chunk starts ``margin`` x the range inside the joint limits and the
   IK keeps every joint ``inset`` x its range inside them (the coupled solve may use the
   whole range). A joint on a limit hides the joints above it from the keypoints (an elbow
@@ -31,7 +37,7 @@ from typing import NamedTuple
 import numpy as np
 
 from stages.retarget.compiled import evaluate_full
-from stages.retarget.frame_model import FrameModel
+from stages.retarget.frame_model import FrameModel, positions_only
 from stages.retarget.solver.problem import Problem
 
 
@@ -57,12 +63,13 @@ def warm_start(
     ``begin`` is 0.
     """
     fm, P, lower, upper = pr.fm, pr.P, pr.lower, pr.upper
-    if begin == 0:
-        x_out[0:1] = batched_frame_solve(fm, x_out[0:1], P[0:1], lower, upper, ws.first_iterations)
-        begin = 1
     rng = np.where(np.isfinite(upper - lower), upper - lower, 0.0)
     span = rng * ws.margin
     lower, upper = lower + rng * ws.inset, upper - rng * ws.inset
+    if begin == 0:
+        for p0 in (positions_only(P[0:1]), P[0:1]):
+            x_out[0:1] = batched_frame_solve(fm, x_out[0:1], p0, lower, upper, ws.first_iterations)
+        begin = 1
     nx = x_out.shape[1]
     step = np.concatenate([np.full(nx - len(pr.vmax), np.inf), pr.vmax])
     for a in range(begin, end, ws.chunk):

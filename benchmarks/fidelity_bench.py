@@ -41,6 +41,26 @@ FPS_GOAL = 300.0
 KP_GAP_M = 0.01  # keypoint error at most this much above mink's (issue 13)
 
 
+def foot_heading_err_deg(robot, qpos: np.ndarray, targets) -> float:
+    """Mean over frames and feet of the heading (yaw) difference between the robot foot's x
+    axis and its target's (the human toe direction at the reference pitch), deg: what the
+    feet's low heading weight (``solve.HEADING_SCALE``) trades for the leg directions."""
+    from stages.retarget.mapping import ORIENTED
+    from stages.robot.casadi_kin import casadi_kinematics
+
+    ck = casadi_kinematics(robot)
+    names = list(robot.keypoint_names)
+    R_all = np.asarray(ck.keypoint_rotations.map(qpos.shape[0])(qpos.T))  # (3, 3K*T)
+    R_all = R_all.reshape(3, qpos.shape[0], len(names), 3).transpose(1, 2, 0, 3)
+    err = []
+    for foot in ("left_foot", "right_foot"):
+        x_r = R_all[:, names.index(foot), :, 0]
+        x_t = targets.rotations[:, ORIENTED.index(foot), :, 0]
+        d = np.arctan2(x_r[:, 1], x_r[:, 0]) - np.arctan2(x_t[:, 1], x_t[:, 0])
+        err.append(np.abs(np.degrees((d + np.pi) % (2 * np.pi) - np.pi)))
+    return float(np.mean(err))
+
+
 def run(robot, clip: str, motion) -> list[dict]:
     from stages.retarget.baselines import start_joints
     from stages.retarget.metrics import trajectory_metrics
@@ -57,7 +77,8 @@ def run(robot, clip: str, motion) -> list[dict]:
         row = trajectory_metrics(robot, qpos, 30.0, res.targets.positions_m, res.contact,
                                  res.targets.human_m)  # fmt: skip
         row.update(method=method, clip=clip, robot=robot.name,
-                   fps_solved=qpos.shape[0] / max(seconds, 1e-9))  # fmt: skip
+                   fps_solved=qpos.shape[0] / max(seconds, 1e-9),
+                   foot_heading_err_deg=foot_heading_err_deg(robot, qpos, res.targets))  # fmt: skip
         rows.append(row)
     rows[0].update(fps_cpu=res.qpos.shape[0] / max(res.seconds["cpu"], 1e-9),
                    iterations=sum(w.iterations for w in res.windows),
@@ -79,7 +100,7 @@ def run(robot, clip: str, motion) -> list[dict]:
 
 def table(rows: list[dict]) -> str:
     head = ("clip", "robot", "method", "fps", "cpu fps", "iter.", "overall", "up.arm L/R", "forearm L/R",
-            "thigh L/R", "shin L/R", "trunk", "abd. off L/R", "lift", "self-coll %", "pen %",
+            "thigh L/R", "shin L/R", "trunk", "abd. off L/R", "foot head.", "lift", "self-coll %", "pen %",
             "vel viol", "kp err cm", "jerk", "goals")  # fmt: skip
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
@@ -107,7 +128,7 @@ def table(rows: list[dict]) -> str:
             f"{d['overall']:.2f}",
             lr("upper_arm"), lr("forearm"), lr("thigh"), lr("shin"), f"{d['trunk']:.1f}",
             "/".join("-" if ab[s] is None else f"{ab[s]:+.1f}" for s in ("left", "right")),
-            "-" if lift is None else f"{lift:.2f}", f"{r['self_collision_frames_pct']:.0f}",
+            f"{r['foot_heading_err_deg']:.1f}", "-" if lift is None else f"{lift:.2f}", f"{r['self_collision_frames_pct']:.0f}",
             f"{r['penetration_frames_pct']:.1f}", str(r["velocity_violations"]),
             f"{100 * r['keypoint_err_mean_m']:.1f}", f"{r['jerk_mean']:.0f}", goals,
         ]) + " |")  # fmt: skip

@@ -8,8 +8,10 @@ grid point (``weights["direction"]`` x ``solve.HEADING_SCALE`` of both feet; eve
 weight at its default), scored by the same ``trajectory_metrics``. Then for each held-out
 clip-robot pair, the grid point chosen on the OTHER pairs: most pairs meeting issue 14's two
 limb goals (overall error no worse than mink's, no limb worse by more than 1 deg), among the
-points that keep every other pair's keypoint error within 1 cm of mink's and its foot lift
-ratio within 10 % of 1; ties broken by the least mean (NLP - mink) overall error. Prints
+points that keep every other pair's keypoint error within 1 cm of mink's, its foot lift
+ratio within 10 % of 1 and its foot heading error (``fidelity_bench.foot_heading_err_deg``:
+where the toes point, which the limb metric does not see) within 5 deg of mink's; ties
+broken by the least mean (NLP - mink) overall error. Prints
 the grid, the choice per fold and the held-out scores; writes ``fidelity_loo.json``.
 """
 
@@ -30,11 +32,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from fidelity_bench import foot_heading_err_deg  # noqa: E402
 from retarget_bench import CLIPS, load_clip  # noqa: E402
 
 LIMB_GAP_DEG = 1.0
 KP_GAP_M = 0.01
 LIFT_TOL = 0.10
+HEADING_GAP_DEG = 5.0
 FEET = ("left_foot", "right_foot")
 
 
@@ -52,6 +56,7 @@ def score(nlp: dict, mink: dict) -> dict:
         "goals": g["overall"] <= 0.0 and all(v <= LIMB_GAP_DEG for k, v in g.items() if k != "overall"),
         "kp_gap_m": nlp["keypoint_err_mean_m"] - mink["keypoint_err_mean_m"],
         "lift_ok": lift is None or abs(lift - 1.0) <= LIFT_TOL,
+        "heading_gap_deg": nlp["foot_heading_err_deg"] - mink["foot_heading_err_deg"],
     }  # fmt: skip
 
 
@@ -60,7 +65,8 @@ def choose(table: dict, pairs: list[str], points: list[str]) -> str:
 
     def key(pt: str) -> tuple:
         s = [table[p][pt] for p in pairs]
-        admissible = all(x["kp_gap_m"] <= KP_GAP_M and x["lift_ok"] for x in s)
+        admissible = all(x["kp_gap_m"] <= KP_GAP_M and x["lift_ok"]
+                         and x["heading_gap_deg"] <= HEADING_GAP_DEG for x in s)  # fmt: skip
         return (admissible, sum(x["goals"] for x in s), -np.mean([x["overall_gap_deg"] for x in s]))
 
     return max(points, key=key)
@@ -72,7 +78,7 @@ def main() -> int:
     ap.add_argument("--clips", nargs="+", default=list(CLIPS), choices=list(CLIPS))
     ap.add_argument("--seconds", type=float, default=10.0, help="first seconds of each clip")
     ap.add_argument("--directions", nargs="+", type=float, default=[0.0, 10.0, 20.0, 50.0])
-    ap.add_argument("--foot-scales", nargs="+", type=float, default=[1.0, 0.1])
+    ap.add_argument("--foot-scales", nargs="+", type=float, default=[1.0, 0.3])
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "fidelity_loo.json")
     args = ap.parse_args()
     import stages.retarget.solve as solve
@@ -100,12 +106,14 @@ def main() -> int:
                     solve.HEADING_SCALE.update(default_feet)
                 m = trajectory_metrics(robot, res.qpos, 30.0, res.targets.positions_m,
                                        res.contact, res.targets.human_m)  # fmt: skip
+                m["foot_heading_err_deg"] = foot_heading_err_deg(robot, res.qpos, res.targets)
                 if mink is None:
                     q_ref, base = solve.base_reference(robot, res.targets)
                     q0 = np.concatenate([base[0], q_ref[0], start_joints(robot)])
                     mk = retarget_mink(robot, res.targets, q0)
                     mink = trajectory_metrics(robot, mk.qpos, 30.0, res.targets.positions_m,
                                               res.contact, res.targets.human_m)  # fmt: skip
+                    mink["foot_heading_err_deg"] = foot_heading_err_deg(robot, mk.qpos, res.targets)
                     rows.append({"pair": pair, "method": "mink", **mink})
                 s = score(m, mink)
                 s.update(converged=res.converged, penetration_frames_pct=m["penetration_frames_pct"],
@@ -113,7 +121,8 @@ def main() -> int:
                 table[pair][pt] = s
                 rows.append({"pair": pair, "method": "nlp", "point": pt, **m})
                 print(f"{pair:22s} {pt:24s} overall gap {s['overall_gap_deg']:+.2f} worst limb "
-                      f"{s['worst_limb_gap_deg']:+.2f} kp gap {100 * s['kp_gap_m']:+.2f} cm "
+                      f"{s['worst_limb_gap_deg']:+.2f} kp gap {100 * s['kp_gap_m']:+.2f} cm heading gap "
+                      f"{s['heading_gap_deg']:+.1f} "
                       f"goals {s['goals']} converged {res.converged}", flush=True)  # fmt: skip
     pairs = list(table)
     folds = {}
@@ -121,11 +130,12 @@ def main() -> int:
         pt = choose(table, [p for p in pairs if p != held], list(points))
         folds[held] = {"chosen": pt, **table[held][pt]}
     print("\n| held-out pair | chosen on the other pairs | overall gap deg | worst limb gap deg | "
-          "kp gap cm | goals |\n|---|---|---|---|---|---|")  # fmt: skip
+          "kp gap cm | foot heading gap deg | goals |\n|---|---|---|---|---|---|---|")  # fmt: skip
     for held, f in folds.items():
         print(
             f"| {held} | {f['chosen']} | {f['overall_gap_deg']:+.2f} | "
-            f"{f['worst_limb_gap_deg']:+.2f} | {100 * f['kp_gap_m']:+.2f} | {f['goals']} |"
+            f"{f['worst_limb_gap_deg']:+.2f} | {100 * f['kp_gap_m']:+.2f} | "
+            f"{f['heading_gap_deg']:+.1f} | {f['goals']} |"
         )
     chosen = sorted({f["chosen"] for f in folds.values()})
     print(

@@ -142,7 +142,7 @@ def retarget_nlp(
     robot: Any,
     fps: float = 30.0,
     weights: dict[str, float] | None = None,
-    window: int = 300,
+    window: int = 200,
     overlap: int = 30,
     solver_options: dict[str, Any] | None = None,
     skeleton: dict[str, str] | None = None,

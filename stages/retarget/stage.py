@@ -20,7 +20,7 @@ class RetargetParams(Params):
 
     robot: str = "qinglong"  # robots/<name>, or a path to a robot.yaml
     fps: float = Field(30.0, gt=0)  # output frame rate
-    window: int = Field(300, ge=10)  # NLP window, frames
+    window: int = Field(200, ge=10)  # NLP window, frames (measured: docs/retargeting.md)
     overlap: int = Field(30, ge=2)  # frames re-solved by the next window
     weights: dict[str, float] = {}  # overrides of solve.DEFAULT_WEIGHTS
     # backends of stages.retarget.solver, same NLP and warm start (docs/retargeting.md)

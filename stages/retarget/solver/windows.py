@@ -73,7 +73,7 @@ class Backend(Protocol):
 class Windowing(NamedTuple):
     """How a clip is cut into windows (frames)."""
 
-    window: int = 300
+    window: int = 200  # chosen on the shipped clips (docs/retargeting.md, "Window length")
     overlap: int = 30  # frames the next window solves again
     context: int = 3  # committed frames the next window holds
 

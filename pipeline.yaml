@@ -41,11 +41,11 @@ stages:
   retarget:   # Qinglong, the seed's robot
     uses: retarget
     input: [ingest, ingest_openloong, ingest_bandai, synthesize]
-    params: {robot: qinglong, fps: 30}
+    params: {robot: qinglong, fps: 30, self_collision: true}   # arms kept 1 cm off the body
   retarget_g1:
     uses: retarget
     input: [ingest, ingest_openloong, ingest_bandai, synthesize]
-    params: {robot: unitree_g1, fps: 30}
+    params: {robot: unitree_g1, fps: 30, self_collision: true}
 
   # --- keyframe design: the seed's arm wave, Bezier-interpolated ---
   keyframes: {uses: keyframes, params: {file: datasets/keyframes/arm_wave_qinglong.yaml}}

@@ -289,13 +289,15 @@ def test_nlp_respects_hard_constraints(
 
 
 def test_windows_stitch_like_one_solve(motions: dict[str, Motion], robots: dict) -> None:
-    """Three overlapping windows give (nearly) the single-window trajectory, limits intact."""
+    """Three overlapping windows give (nearly) the single-window trajectory, limits intact.
+    Without the self-collision family: its distances are not smooth (witness features
+    switch), and a window may settle its arm on another side of a clearance."""
     from stages.retarget.solve import retarget_nlp
 
     robot = robots["unitree_g1"]
     m = _slice(motions["131_01"], 300, 200)  # 50 frames
-    one = retarget_nlp(m, robot, 30.0, window=300)
-    win = retarget_nlp(m, robot, 30.0, window=24, overlap=8)
+    one = retarget_nlp(m, robot, 30.0, window=300, self_collision=False)
+    win = retarget_nlp(m, robot, 30.0, window=24, overlap=8, self_collision=False)
     assert len(win.windows) >= 3 and len(one.windows) == 1
     v = np.abs(np.diff(win.qpos[:, 7:], axis=0)) * 30.0 / robot.limits.velocity_rad_s
     assert v.max() <= 1.0 + 1e-6
@@ -453,7 +455,8 @@ def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
                          for z in B.Multipliers.zeros(w, nx, fm.n_ground, n_pairs)))  # fmt: skip
     z3 = np.zeros((rows, 3))
     lin = Linearisation(X.copy(), np.sort(rng.integers(0, w, rows)), rng.integers(0, n_pairs, rows),
-                        1e-3 * rng.normal(size=rows), rng.normal(size=(rows, nx)), z3, z3, z3, X)  # fmt: skip
+                        1e-3 * rng.normal(size=rows), rng.normal(size=(rows, nx)), z3, z3, z3,
+                        np.zeros((rows, nx - 6)), np.zeros(rows), X, np.zeros((w, n_pairs)))  # fmt: skip
     ev = B._evaluate(fm, X, P)
     tm = B._terms(X, ev, pr, mu, o, lin)
     assert all(int((pi > 0).sum()) > 0 for pi in tm.pi[:4])

@@ -245,7 +245,7 @@ def _terms(
     c_self = lin.values(X)
     mu_self = mu.self_collision[lin.frame, lin.pair]
     pi_self = np.maximum(0.0, mu_self - o.rho_self * c_self)
-    np.add.at(local, lin.frame, (pi_self**2 - mu_self**2) / (2.0 * o.rho_self))
+    local += np.bincount(lin.frame, (pi_self**2 - mu_self**2) / (2.0 * o.rho_self), len(X))
     phi = float(local.sum())
     k, k1 = pr.n_fixed, max(pr.n_fixed - 1, 0)
     f = len(X) - pr.n_fixed_tail  # frames [k, f) are free; pairs [k - 1, f) touch one
@@ -344,14 +344,15 @@ def _with_inequalities(
     lin, a_self = act_self or (Linearisation.empty(G), np.zeros(0, bool))
     rows = np.flatnonzero(a_self & (lin.frame >= k) & (lin.frame < f))
     if rows.size:
-        t = lin.frame[rows]
+        t = lin.frame[rows]  # sorted
         J = lin.J[rows]
         q_self = mu.self_collision[t, lin.pair[rows]] - o.rho_self * tm.c_self[rows]
-        np.add.at(G, t, -q_self[:, None] * J)
-        fr, inv = np.unique(t, return_inverse=True)
-        blocks = np.zeros((len(fr), nx, nx))
-        np.add.at(blocks, inv, J[:, :, None] * J[:, None, :])
-        band.diag_blocks[fr] += blocks * (o.rho_self * _lower_mask(nx))
+        fr, start, count = np.unique(t, return_index=True, return_counts=True)
+        G[fr] -= np.add.reduceat(q_self[:, None] * J, start, axis=0)
+        per_frame = np.zeros((len(fr), count.max(), nx))  # each frame's rows, zero-padded
+        per_frame[np.repeat(np.arange(len(fr)), count), np.arange(len(t)) - np.repeat(start, count)] = J
+        JtJ = per_frame.transpose(0, 2, 1) @ per_frame
+        band.diag_blocks[fr] += JtJ * (o.rho_self * _lower_mask(nx))
     # Velocity limits (joints): c = vmax -+ (x[t+1] - x[t]).
     pv = q[1] - q[2]
     G[1:, 6:] += pv

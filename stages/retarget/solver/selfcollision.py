@@ -26,6 +26,7 @@ solver re-linearises at every multiplier update and judges convergence on exact 
 
 from __future__ import annotations
 
+import copy
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -38,7 +39,12 @@ SELF_COLLISION_MARGIN_M = 0.01
 DETECT_BUFFER_M = 0.03
 #: A frame whose variables moved by more than this (m or rad) since the narrow phase last
 #: ran on it is run again; below, its rows are carried with the bodies (``track``).
-MOVE_TOL = 2e-3
+MOVE_TOL = 1e-2
+#: A row whose two bodies moved relative to each other by at most this bound (m) since the
+#: narrow phase ran on it is carried with the bodies instead (second-order error).
+TRACK_TOL_M = 1e-2
+#: The narrow phase measures a miss up to this far beyond the detection range, m (``slack``).
+SLACK_RANGE_M = 0.05
 #: The backends that take the family.
 SELF_COLLISION_BACKENDS: tuple[str, ...] = ("banded",)
 
@@ -59,7 +65,7 @@ class Linearisation(NamedTuple):
     """The near pairs of a window at ``X0``: row k is frame ``frame[k]``, pair ``pair[k]``."""
 
     X0: np.ndarray  # (W, nx) the linearisation point
-    frame: np.ndarray  # (R,) int
+    frame: np.ndarray  # (R,) int, sorted
     pair: np.ndarray  # (R,) int, index into SelfCollisionModel.pairs
     c0: np.ndarray  # (R,) d - clearance at X0, m
     J: np.ndarray  # (R, nx) dc/dx at X0
@@ -68,12 +74,19 @@ class Linearisation(NamedTuple):
     pa: np.ndarray  # (R, 3)
     pb: np.ndarray  # (R, 3)
     n: np.ndarray  # (R, 3)
-    X_exact: np.ndarray  # (W, nx) where each frame's pairs were last found by the narrow phase
+    x_exact: np.ndarray  # (R, n_joint) the joints when the narrow phase last ran on the row
+    c_exact: np.ndarray  # (R,) c there
+    X_exact: np.ndarray  # (W, nx) where the broad phase last ran on each frame
+    # (W, n_pairs) a lower bound on d - detect there (0: unknown or near), from the narrow
+    # phase's misses: such a pair need not run again until its bodies moved that much.
+    slack: np.ndarray
 
     @classmethod
-    def empty(cls, X0: np.ndarray) -> Linearisation:
+    def empty(cls, X0: np.ndarray, n_pairs: int = 0) -> Linearisation:
         z, z3 = np.zeros(0, int), np.zeros((0, 3))
-        return cls(X0, z, z, np.zeros(0), np.zeros((0, X0.shape[1])), z3, z3, z3, X0)
+        return cls(X0, z, z, np.zeros(0), np.zeros((0, X0.shape[1])), z3, z3, z3,
+                   np.zeros((0, X0.shape[1] - 6)), np.zeros(0), X0,
+                   np.zeros((len(X0), n_pairs)))  # fmt: skip
 
     def values(self, X: np.ndarray) -> np.ndarray:
         """(R,) linearised ``c`` at X."""
@@ -84,26 +97,24 @@ class Linearisation(NamedTuple):
         """(R,) change of the linearised ``c`` under the step dx (W, nx)."""
         return np.einsum("ri,ri->r", self.J, dx[self.frame])
 
+    def rows(self, keep: np.ndarray) -> Linearisation:
+        """The rows marked in ``keep``."""
+        return self._replace(frame=self.frame[keep], pair=self.pair[keep], c0=self.c0[keep],
+                             J=self.J[keep], pa=self.pa[keep], pb=self.pb[keep],
+                             n=self.n[keep], x_exact=self.x_exact[keep],
+                             c_exact=self.c_exact[keep])  # fmt: skip
+
 
 class _Kinematics(NamedTuple):
-    """MuJoCo poses of the frames of a window, what the distances and Jacobians need."""
+    """MuJoCo poses of some frames of a window, what the distances and Jacobians need."""
 
+    frames: np.ndarray  # (F,) the window frames
     geom_pos: np.ndarray  # (F, n_geom, 3)
     geom_mat: np.ndarray  # (F, n_geom, 3, 3)
     anchor: np.ndarray  # (F, n_hinge, 3) world position of each hinge axis
     axis: np.ndarray  # (F, n_hinge, 3) world direction of each hinge axis
     body_pos: np.ndarray  # (F, n_body, 3)
     body_mat: np.ndarray  # (F, n_body, 3, 3)
-
-
-class _Hits(NamedTuple):
-    """Exact distances of the near (frame, pair)s: row k is frame ``t[k]``, pair ``pair[k]``."""
-
-    t: np.ndarray  # (R,) index into the frames evaluated
-    pair: np.ndarray  # (R,)
-    dist: np.ndarray  # (R,) signed distance, m
-    pa: np.ndarray  # (R, 3) witness point on the pair's first geom, world
-    pb: np.ndarray  # (R, 3) on the second
 
 
 class SelfCollisionModel:
@@ -113,7 +124,7 @@ class SelfCollisionModel:
         import mujoco
 
         self.robot, self.margin_m = robot, float(margin_m)
-        m = robot.mj_spec().compile()  # robot.yaml's exclusions included
+        m = copy.deepcopy(robot.mj_model)  # robot.yaml's exclusions included
         world = m.geom_bodyid == 0
         m.geom_contype[world] = 0  # the floor is the ground family's
         m.geom_conaffinity[world] = 0
@@ -132,13 +143,12 @@ class SelfCollisionModel:
         rest = np.zeros(robot.n_joints)
         for name, v in robot.config.rest_pose_rad.items():
             rest[robot.joint_index(name)] = v
-        base = np.array([0.0, 0.0, 2.0, 0.0, 0.0, 0.0])
-        self.clearance = np.zeros(self.n_pairs)  # no clearance while measuring the rest pose
-        self.detect = np.full(self.n_pairs, 1.0)
-        X_rest = np.concatenate([base, rest])[None]
-        hits = self._hits(X_rest, np.array([[1.0, 0, 0, 0]]))
-        self.rest_distance = np.full(self.n_pairs, 1.0)
-        self.rest_distance[hits.pair] = hits.dist
+        X_rest = np.concatenate([[0.0, 0.0, 2.0, 0.0, 0.0, 0.0], rest])[None]
+        kin = self._kinematics(X_rest, np.array([[1.0, 0, 0, 0]]))
+        self.lever = self._levers(kin)
+        every = np.arange(self.n_pairs)
+        # (1 m: or farther)
+        self.rest_distance = self._narrow(kin, np.zeros(self.n_pairs, int), every, np.ones(self.n_pairs))[0]
         self.clearance = np.minimum(self.margin_m, 0.5 * np.maximum(self.rest_distance, 0.0))
         self.detect = self.clearance + DETECT_BUFFER_M
 
@@ -152,149 +162,204 @@ class SelfCollisionModel:
 
         return [pair_name(self.model, a, b) for a, b in self.pairs]
 
-    def _kinematics(self, X: np.ndarray, P: np.ndarray) -> _Kinematics:
-        """One ``mj_kinematics`` per frame of X (F, nx) with parameters P (F, n_param)."""
-        import mujoco
-
-        m, d = self.model, self.data
-        f, ng, nh, nb = len(X), m.ngeom, len(self.hinge), m.nbody
-        out = _Kinematics(np.empty((f, ng, 3)), np.empty((f, ng, 3, 3)), np.empty((f, nh, 3)),
-                          np.empty((f, nh, 3)), np.empty((f, nb, 3)), np.empty((f, nb, 3, 3)))  # fmt: skip
-        Q = np.zeros((f, m.nq))
-        Q[:, :3] = X[:, :3]
-        Q[:, 3:7] = base_quaternion(P[:, :4], X[:, 3:6])
-        Q[:, self.robot.mj_qpos_index] = X[:, 6:]
-        for t in range(f):
-            d.qpos[:] = Q[t]
-            mujoco.mj_kinematics(m, d)
-            out.geom_pos[t] = d.geom_xpos
-            out.geom_mat[t] = d.geom_xmat.reshape(ng, 3, 3)
-            out.anchor[t] = d.xanchor[self.hinge]
-            out.axis[t] = d.xaxis[self.hinge]
-            out.body_pos[t] = d.xpos
-            out.body_mat[t] = d.xmat.reshape(nb, 3, 3)
+    def _levers(self, kin: _Kinematics) -> np.ndarray:
+        """(n_pairs, n_joint) how far a unit turn of each config joint moves the pair's two
+        geoms relative to each other, m per rad (0 for a joint both bodies hang from, or
+        neither): the joint's distance to the geom it moves plus the geom's radius, at rest."""
+        hinge_of = {int(d): i for i, d in enumerate(self.hinge_dof)}
+        col = np.array([hinge_of[int(d)] for d in self.dof])  # config joint -> hinge
+        anc = self.ancestor[:, col]  # (n_body, n_joint)
+        out = np.zeros((self.n_pairs, len(col)))
+        C = kin.geom_pos[0] + np.einsum("gij,gj->gi", kin.geom_mat[0], self.centre)
+        for side in (0, 1):
+            g, b = self.pairs[:, side], self.body[:, side]
+            only = anc[b] & ~anc[self.body[:, 1 - side]]  # joints moving this side alone
+            arm = np.linalg.norm(C[g][:, None, :] - kin.anchor[0][col][None], axis=2)
+            out += only * (arm + self.radius[g][:, None])
         return out
 
-    def _broad_phase(self, kin: _Kinematics, forced: np.ndarray | None) -> tuple[np.ndarray, ...]:
-        """(frame, pair) candidates: bounding spheres, then the boxes' face axes (a lower
-        bound on the distance of the two oriented boxes), within the pair's detection range;
-        ``forced`` (F, n_pairs) bool adds pairs regardless."""
+    def _kinematics(self, X: np.ndarray, P: np.ndarray, frames: np.ndarray | None = None) -> _Kinematics:
+        """One ``mj_kinematics`` per frame in ``frames`` (default all) of X (W, nx) with
+        parameters P (W, n_param)."""
+        import mujoco
+
+        frames = np.arange(len(X)) if frames is None else frames
+        m, d = self.model, self.data
+        f, ng, nh, nb = len(frames), m.ngeom, len(self.hinge), m.nbody
+        out = _Kinematics(frames, np.empty((f, ng, 3)), np.empty((f, ng, 3, 3)),
+                          np.empty((f, nh, 3)), np.empty((f, nh, 3)), np.empty((f, nb, 3)),
+                          np.empty((f, nb, 3, 3)))  # fmt: skip
+        Q = np.zeros((f, m.nq))
+        Q[:, :3] = X[frames, :3]
+        Q[:, 3:7] = base_quaternion(P[frames, :4], X[frames, 3:6])
+        Q[:, self.robot.mj_qpos_index] = X[frames, 6:]
+        for i in range(f):
+            d.qpos[:] = Q[i]
+            mujoco.mj_kinematics(m, d)
+            out.geom_pos[i] = d.geom_xpos
+            out.geom_mat[i] = d.geom_xmat.reshape(ng, 3, 3)
+            out.anchor[i] = d.xanchor[self.hinge]
+            out.axis[i] = d.xaxis[self.hinge]
+            out.body_pos[i] = d.xpos
+            out.body_mat[i] = d.xmat.reshape(nb, 3, 3)
+        return out
+
+    def _broad_phase(self, kin: _Kinematics, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(kin frame, pair) candidates among the kin frames ``sel``: bounding spheres, then
+        the boxes' face axes (a lower bound on the distance of two oriented boxes), within
+        the pair's detection range."""
         a, b = self.pairs[:, 0], self.pairs[:, 1]
-        C = kin.geom_pos + np.einsum("tgij,gj->tgi", kin.geom_mat, self.centre)
+        C = kin.geom_pos[sel] + np.einsum("tgij,gj->tgi", kin.geom_mat[sel], self.centre)
         gap = np.linalg.norm(C[:, a] - C[:, b], axis=2) - self.radius[a] - self.radius[b]
-        t, k = np.nonzero(gap < self.detect)
+        i, k = np.nonzero(gap < self.detect)
+        t = sel[i]
         ga, gb = a[k], b[k]
         Ra, Rb = kin.geom_mat[t, ga], kin.geom_mat[t, gb]
         ha, hb = self.half[ga], self.half[gb]
         Rab = np.abs(np.einsum("nji,njk->nik", Ra, Rb))  # |Ra^T Rb|
-        d_ab = C[t, gb] - C[t, ga]
+        d_ab = C[i, gb] - C[i, ga]
         in_a = np.abs(np.einsum("nji,nj->ni", Ra, d_ab)) - ha - np.einsum("nij,nj->ni", Rab, hb)
         in_b = np.abs(np.einsum("nji,nj->ni", Rb, d_ab)) - hb - np.einsum("nji,nj->ni", Rab, ha)
-        sep = np.maximum(in_a.max(axis=1), in_b.max(axis=1))
-        keep = sep < self.detect[k]
-        t, k = t[keep], k[keep]
-        if forced is not None:
-            ft, fk = np.nonzero(forced)
-            both = np.unique(np.concatenate([t * self.n_pairs + k, ft * self.n_pairs + fk]))
-            t, k = np.divmod(both, self.n_pairs)
-        return t, k
+        keep = np.maximum(in_a.max(axis=1), in_b.max(axis=1)) < self.detect[k]
+        return t[keep], k[keep]
 
-    def _hits(self, X: np.ndarray, P: np.ndarray, forced: np.ndarray | None = None,
-              kin: _Kinematics | None = None) -> _Hits:  # fmt: skip
-        """Exact distances (MuJoCo's narrow phase) of the broad phase's candidates that are
-        within their detection range (or forced)."""
+    def _narrow(self, kin: _Kinematics, t: np.ndarray, k: np.ndarray,
+                limit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """MuJoCo's distance (at most ``limit``: farther pairs return it) and witness points
+        (R, 6) of pairs k in kin frames t (sorted): (dist, points)."""
         import mujoco
 
-        kin = kin if kin is not None else self._kinematics(X, P)
-        t, k = self._broad_phase(kin, forced)
         m, d = self.model, self.data
-        dist, ft = np.empty(len(t)), np.zeros(6)
-        pts = np.empty((len(t), 6))
-        limit = self.detect[k].copy()  # mj_geomDistance returns this when farther
-        if forced is not None:
-            limit[forced[t, k]] = 1.0
-        last = -1
-        for i in range(len(t)):
-            if t[i] != last:
-                last = t[i]
-                d.geom_xpos[:] = kin.geom_pos[last]  # all the narrow phase reads
-                d.geom_xmat[:] = kin.geom_mat[last].reshape(-1, 9)
-            ga, gb = self.pairs[k[i]]
-            dist[i] = mujoco.mj_geomDistance(m, d, ga, gb, limit[i], ft)
+        dist, ft, pts = np.empty(len(t)), np.zeros(6), np.empty((len(t), 6))
+        last, distance = -1, mujoco.mj_geomDistance
+        ga, gb = self.pairs[k, 0].tolist(), self.pairs[k, 1].tolist()
+        for i, (ti, lim) in enumerate(zip(t.tolist(), limit.tolist())):
+            if ti != last:
+                last = ti
+                d.geom_xpos[:] = kin.geom_pos[ti]  # all the narrow phase reads
+                d.geom_xmat[:] = kin.geom_mat[ti].reshape(-1, 9)
+            dist[i] = distance(m, d, ga[i], gb[i], lim, ft)
             pts[i] = ft
-        hit = np.flatnonzero(dist < limit)
-        return _Hits(t[hit], k[hit], dist[hit], pts[hit, :3], pts[hit, 3:])
+        return dist, pts
+
+    def _found(self, X: np.ndarray, kin: _Kinematics, t: np.ndarray, k: np.ndarray,
+               mu: np.ndarray | None, slack: np.ndarray) -> Linearisation:  # fmt: skip
+        """Rows of the candidates (kin frame t, pair k) that the narrow phase finds within
+        their detection range (or within 1 m, with a multiplier); the others' distance
+        beyond it (up to ``SLACK_RANGE_M``) goes into ``slack`` (W, n_pairs), in place."""
+        forced = np.zeros(len(t), bool) if mu is None else mu[kin.frames[t], k] > 0
+        limit = np.where(forced, 1.0, self.detect[k] + SLACK_RANGE_M)
+        dist, pts = self._narrow(kin, t, k, limit)
+        hit = np.flatnonzero(forced | (dist < self.detect[k]))
+        slack[kin.frames[t], k] = np.maximum(dist - self.detect[k], 0.0)
+        slack[kin.frames[t[hit]], k[hit]] = 0.0
+        t, k, dist, pa_w, pb_w = t[hit], k[hit], dist[hit], pts[hit, :3], pts[hit, 3:]
+        v = pb_w - pa_w
+        n = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+        n *= np.where(dist >= 0, 1.0, -1.0)[:, None]  # the direction in which d grows
+        ba, bb = self.body[k, 0], self.body[k, 1]
+        Ra, Rb = kin.body_mat[t, ba], kin.body_mat[t, bb]
+        local = lambda R, v: np.einsum("rji,rj->ri", R, v)  # noqa: E731 (R^T v)
+        frame = kin.frames[t]
+        c = dist - self.clearance[k]
+        return Linearisation(X, frame, k, c, self._jacobian(X, kin, t, k, pa_w, pb_w, n),
+                             local(Ra, pa_w - kin.body_pos[t, ba]),
+                             local(Rb, pb_w - kin.body_pos[t, bb]), local(Ra, n),
+                             X[frame, 6:].copy(), c, X, slack)  # fmt: skip
 
     def linearise(self, X: np.ndarray, P: np.ndarray, mu: np.ndarray | None = None) -> Linearisation:
         """Rows of the near pairs of every frame of X (W, nx) with per-frame parameters
         P (W, n_param); ``mu`` (W, n_pairs) forces the pairs with a multiplier in."""
         kin = self._kinematics(X, P)
-        h = self._hits(X, P, None if mu is None else mu > 0, kin)
-        if not len(h.t):
-            return Linearisation.empty(X.copy())
-        v = h.pb - h.pa
-        n = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
-        n *= np.where(h.dist >= 0, 1.0, -1.0)[:, None]  # the direction in which d grows
-        ba, bb = self.body[h.pair, 0], self.body[h.pair, 1]
-        Ra, Rb = kin.body_mat[h.t, ba], kin.body_mat[h.t, bb]
-        local = lambda R, v: np.einsum("rji,rj->ri", R, v)  # noqa: E731 (R^T v)
-        pa, pb = local(Ra, h.pa - kin.body_pos[h.t, ba]), local(Rb, h.pb - kin.body_pos[h.t, bb])
-        J = self._rows(X, kin, h.t, h.pair, h.pa, h.pb, n)
-        return Linearisation(X.copy(), h.t, h.pair, h.dist - self.clearance[h.pair], J,
-                             pa, pb, local(Ra, n), X.copy())  # fmt: skip
+        t, k = self._broad_phase(kin, np.arange(len(X)))
+        t, k = self._with_forced(t, k, kin, mu)
+        return self._found(X.copy(), kin, t, k, mu, np.zeros((len(X), self.n_pairs)))
+
+    def _with_forced(self, t: np.ndarray, k: np.ndarray, kin: _Kinematics,
+                     mu: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """The candidates plus the pairs with a multiplier in the kin frames, sorted."""
+        if mu is None:
+            return t, k
+        i, fk = np.nonzero(mu[kin.frames] > 0)
+        both = np.unique(np.concatenate([t * self.n_pairs + k, i * self.n_pairs + fk]))
+        return np.divmod(both, self.n_pairs)
 
     def update(self, lin: Linearisation, X: np.ndarray, P: np.ndarray, mu: np.ndarray,
-               move_tol: float = MOVE_TOL) -> Linearisation:  # fmt: skip
-        """The rows at X: the narrow phase again on the frames that moved by more than
-        ``move_tol`` (any variable, m or rad) since it last ran there, ``track`` on the others."""
+               move_tol: float = MOVE_TOL, track_tol: float = TRACK_TOL_M) -> Linearisation:  # fmt: skip
+        """The rows at X. A row whose two bodies moved relative to each other by less than
+        ``track_tol`` (bound from the joints between them, ``_levers``) since the narrow
+        phase last ran on it, or that cannot be active (no multiplier, and its clearance
+        there exceeds that bound), is carried with the bodies (``track``); the others run
+        the narrow phase again, and so do the new pairs of the frames whose variables moved
+        by more than ``move_tol`` since the broad phase last ran there."""
+        X = X.copy()
         moved = np.abs(X - lin.X_exact).max(axis=1) > move_tol
-        if not moved.any():
-            return self.track(lin, X, P)
-        idx = np.flatnonzero(moved)
-        new = self.linearise(X[idx], P[idx], mu[idx])
-        keep = ~moved[lin.frame]
-        old = self.track(_rows(lin, keep), X, P)
+        drift = np.einsum("rj,rj->r", np.abs(X[lin.frame, 6:] - lin.x_exact), self.lever[lin.pair])
+        idle = (mu[lin.frame, lin.pair] <= 0) & (lin.c_exact > drift)
+        carried = (drift <= track_tol) | idle
+        frames = np.union1d(np.flatnonzero(moved), lin.frame)
+        if not frames.size:
+            return lin._replace(X0=X)
+        kin = self._kinematics(X, P, frames)
+        at = np.searchsorted(frames, lin.frame)  # each row's kin frame
+        slack = lin.slack.copy()  # still lower bounds after the bodies' motion
+        slack[moved] -= np.abs(X[moved, 6:] - lin.X_exact[moved, 6:]) @ self.lever.T
+        np.maximum(slack, 0.0, out=slack)
+        t, k = self._broad_phase(kin, np.flatnonzero(moved[frames]))
+        far = slack[kin.frames[t], k] > 0  # the narrow phase's misses that cannot be near
+        t, k = self._with_forced(t[~far], k[~far], kin, np.where(moved[:, None], mu, 0.0))
+        key = t * self.n_pairs + k
+        keep = lin.rows(carried)
+        redo = np.unique(np.concatenate([key, (at * self.n_pairs + lin.pair)[~carried]]))
+        redo = redo[~np.isin(redo, (at * self.n_pairs + lin.pair)[carried])]
+        t, k = np.divmod(redo, self.n_pairs)
+        new = self._found(X, kin, t, k, mu, slack)
+        old = self._tracked(keep, X, kin, at[carried])
         X_exact = lin.X_exact.copy()
-        X_exact[idx] = X[idx]
-        frame = np.concatenate([old.frame, idx[new.frame]])
+        X_exact[moved] = X[moved]
+        frame = np.concatenate([old.frame, new.frame])
         order = np.argsort(frame, kind="stable")
         cat = lambda a, b: np.concatenate([a, b])[order]  # noqa: E731
-        return Linearisation(X.copy(), frame[order], cat(old.pair, new.pair), cat(old.c0, new.c0),
+        return Linearisation(X, frame[order], cat(old.pair, new.pair), cat(old.c0, new.c0),
                              cat(old.J, new.J), cat(old.pa, new.pa), cat(old.pb, new.pb),
-                             cat(old.n, new.n), X_exact)  # fmt: skip
+                             cat(old.n, new.n), cat(old.x_exact, new.x_exact),
+                             cat(old.c_exact, new.c_exact), X_exact, slack)  # fmt: skip
 
     def track(self, lin: Linearisation, X: np.ndarray, P: np.ndarray) -> Linearisation:
         """The rows of ``lin`` re-evaluated at X with their witness points carried by the
         bodies: ``d = n . (p_b - p_a)`` with the normal turning with the first body (exact at
-        the linearisation point, same first derivative; no narrow phase, so no new pair:
-        ``linearise`` finds those). Costs one ``mj_kinematics`` per frame with rows."""
+        the point the narrow phase ran, same first derivative; no narrow phase, so no new
+        pair: ``linearise`` finds those). Costs one ``mj_kinematics`` per frame with rows."""
         if not len(lin.frame):
             return lin._replace(X0=X.copy())
-        frames, t = np.unique(lin.frame, return_inverse=True)
-        kin = self._kinematics(X[frames], P[frames])
+        frames, at = np.unique(lin.frame, return_inverse=True)
+        return self._tracked(lin, X.copy(), self._kinematics(X, P, frames), at)
+
+    def _tracked(self, lin: Linearisation, X: np.ndarray, kin: _Kinematics, t: np.ndarray) -> Linearisation:
+        """``track`` with the kinematics at hand (row r in kin frame t[r])."""
         ba, bb = self.body[lin.pair, 0], self.body[lin.pair, 1]
         world = lambda b, v: np.einsum("rij,rj->ri", kin.body_mat[t, b], v)  # noqa: E731
         pa = kin.body_pos[t, ba] + world(ba, lin.pa)
         pb = kin.body_pos[t, bb] + world(bb, lin.pb)
         n = world(ba, lin.n)
         dist = np.einsum("ri,ri->r", n, pb - pa)
-        J = self._rows(X[frames], kin, t, lin.pair, pa, pb, n)
-        return lin._replace(X0=X.copy(), c0=dist - self.clearance[lin.pair], J=J)
+        J = self._jacobian(X, kin, t, lin.pair, pa, pb, n)
+        return lin._replace(X0=X, c0=dist - self.clearance[lin.pair], J=J)
 
-    def _rows(self, X: np.ndarray, kin: _Kinematics, t: np.ndarray, pair: np.ndarray,
-              pa: np.ndarray, pb: np.ndarray, n: np.ndarray) -> np.ndarray:  # fmt: skip
-        """(R, nx) ``n^T (J_b(p_b) - J_a(p_a)) dq/dx`` of rows in frames t of X / kin."""
+    def _jacobian(self, X: np.ndarray, kin: _Kinematics, t: np.ndarray, pair: np.ndarray,
+                  pa: np.ndarray, pb: np.ndarray, n: np.ndarray) -> np.ndarray:  # fmt: skip
+        """(R, nx) ``n^T (J_b(p_b) - J_a(p_a)) dq/dx`` of rows in kin frames t."""
         g = self._point_rows(kin, t, self.body[pair, 1], pb, n)
         g -= self._point_rows(kin, t, self.body[pair, 0], pa, n)
         J = np.empty((len(t), X.shape[1]))
         J[:, :3] = g[:, :3]
-        J[:, 3:6] = np.einsum("ri,rij->rj", g[:, 3:6], base_rate_map(X[t, 3:6]))
+        J[:, 3:6] = np.einsum("ri,rij->rj", g[:, 3:6], base_rate_map(X[kin.frames[t], 3:6]))
         J[:, 6:] = g[:, self.dof]
         return J
 
     def _point_rows(self, kin: _Kinematics, t: np.ndarray, body: np.ndarray, p: np.ndarray,
                     n: np.ndarray) -> np.ndarray:  # fmt: skip
-        """(R, nv) n^T dp/dqvel of points p (R, 3) fixed on ``body`` in frames t."""
+        """(R, nv) n^T dp/dqvel of points p (R, 3) fixed on ``body`` in kin frames t."""
         out = np.zeros((len(t), self.model.nv))
         out[:, :3] = n  # free joint: world linear velocity
         r = p - kin.body_pos[t, self.root]
@@ -310,16 +375,12 @@ class SelfCollisionModel:
 
     def violation(self, X: np.ndarray, P: np.ndarray) -> np.ndarray:
         """(W,) exact clearance violation per frame, max over pairs of ``clearance - d``, >= 0."""
-        h = self._hits(X, P)
+        kin = self._kinematics(X, P)
+        t, k = self._broad_phase(kin, np.arange(len(X)))
+        dist, _ = self._narrow(kin, t, k, self.detect[k])
         out = np.zeros(len(X))
-        np.maximum.at(out, h.t, self.clearance[h.pair] - h.dist)
+        np.maximum.at(out, t, np.where(dist < self.detect[k], self.clearance[k] - dist, 0.0))
         return out
-
-
-def _rows(lin: Linearisation, keep: np.ndarray) -> Linearisation:
-    """The rows of ``lin`` marked in ``keep``."""
-    return lin._replace(frame=lin.frame[keep], pair=lin.pair[keep], c0=lin.c0[keep],
-                        J=lin.J[keep], pa=lin.pa[keep], pb=lin.pb[keep], n=lin.n[keep])  # fmt: skip
 
 
 def _ancestor_joints(m: Any, hinge: np.ndarray) -> np.ndarray:

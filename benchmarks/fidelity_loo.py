@@ -6,12 +6,12 @@
 Per shipped clip (its first ``--seconds``) and robot, in one run: mink and the NLP at every
 grid point (``weights["direction"]`` x ``solve.HEADING_SCALE`` of both feet; every other
 weight at its default), scored by the same ``trajectory_metrics``. Then for each held-out
-clip-robot pair, the grid point chosen on the OTHER pairs: most pairs meeting issue 14's two
-limb goals (overall error no worse than mink's, no limb worse by more than 1 deg), among the
-points that keep every other pair's keypoint error within 1 cm of mink's, its foot lift
-ratio within 10 % of 1 and its foot heading error (``fidelity_bench.foot_heading_err_deg``:
-where the toes point, which the limb metric does not see) within 5 deg of mink's; ties
-broken by the least mean (NLP - mink) overall error. Prints
+clip-robot pair, the grid point chosen on the OTHER pairs: fewest pairs breaking a side rule
+(keypoint error more than 1 cm above mink's, foot lift ratio off 1 by more than 10 %, foot
+heading error, ``fidelity_bench.foot_heading_err_deg``: where the toes point, which the limb
+metric does not see, more than 5 deg above mink's), then most pairs meeting issue 14's two
+limb goals (overall error no worse than mink's, no limb worse by more than 1 deg), then the
+least mean (NLP - mink) overall error. ``--from-json`` re-scores a saved run. Prints
 the grid, the choice per fold and the held-out scores; writes ``fidelity_loo.json``.
 """
 
@@ -65,11 +65,37 @@ def choose(table: dict, pairs: list[str], points: list[str]) -> str:
 
     def key(pt: str) -> tuple:
         s = [table[p][pt] for p in pairs]
-        admissible = all(x["kp_gap_m"] <= KP_GAP_M and x["lift_ok"]
-                         and x["heading_gap_deg"] <= HEADING_GAP_DEG for x in s)  # fmt: skip
-        return (admissible, sum(x["goals"] for x in s), -np.mean([x["overall_gap_deg"] for x in s]))
+        broken = sum(x["kp_gap_m"] > KP_GAP_M or not x["lift_ok"]
+                     or x["heading_gap_deg"] > HEADING_GAP_DEG for x in s)  # fmt: skip
+        return (-broken, sum(x["goals"] for x in s), -np.mean([x["overall_gap_deg"] for x in s]))
 
     return max(points, key=key)
+
+
+def leave_one_out(table: dict, points: list[str]) -> dict[str, dict]:
+    """Held-out pair -> the point chosen on the others and the held-out pair's scores."""
+    pairs = list(table)
+    out = {}
+    for held in pairs:
+        pt = choose(table, [p for p in pairs if p != held], points)
+        out[held] = {"chosen": pt, **table[held][pt]}
+    return out
+
+
+def print_folds(folds: dict[str, dict]) -> None:
+    print("\n| held-out pair | chosen on the other pairs | overall gap deg | worst limb gap deg | "
+          "kp gap cm | foot heading gap deg | goals |\n|---|---|---|---|---|---|---|")  # fmt: skip
+    for held, f in folds.items():
+        print(
+            f"| {held} | {f['chosen']} | {f['overall_gap_deg']:+.2f} | "
+            f"{f['worst_limb_gap_deg']:+.2f} | {100 * f['kp_gap_m']:+.2f} | "
+            f"{f['heading_gap_deg']:+.1f} | {f['goals']} |"
+        )
+    chosen = sorted({f["chosen"] for f in folds.values()})
+    print(
+        f"\nchosen: {', '.join(chosen)}; held-out goals met on "
+        f"{sum(f['goals'] for f in folds.values())} of {len(folds)}"
+    )
 
 
 def main() -> int:
@@ -80,7 +106,15 @@ def main() -> int:
     ap.add_argument("--directions", nargs="+", type=float, default=[0.0, 10.0, 20.0, 50.0])
     ap.add_argument("--foot-scales", nargs="+", type=float, default=[1.0, 0.3])
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "fidelity_loo.json")
+    ap.add_argument("--from-json", type=Path, default=None, help="re-score a saved run")
     args = ap.parse_args()
+    if args.from_json:
+        saved = json.loads(args.from_json.read_text())
+        saved["folds"] = leave_one_out(saved["table"], saved["points"])
+        print_folds(saved["folds"])
+        args.json.write_text(json.dumps(saved, indent=1, default=float) + "\n")
+        print(f"wrote {args.json}")
+        return 0
     import stages.retarget.solve as solve
     from stages.retarget.baselines import start_joints
     from stages.retarget.metrics import trajectory_metrics
@@ -124,24 +158,8 @@ def main() -> int:
                       f"{s['worst_limb_gap_deg']:+.2f} kp gap {100 * s['kp_gap_m']:+.2f} cm heading gap "
                       f"{s['heading_gap_deg']:+.1f} "
                       f"goals {s['goals']} converged {res.converged}", flush=True)  # fmt: skip
-    pairs = list(table)
-    folds = {}
-    for held in pairs:
-        pt = choose(table, [p for p in pairs if p != held], list(points))
-        folds[held] = {"chosen": pt, **table[held][pt]}
-    print("\n| held-out pair | chosen on the other pairs | overall gap deg | worst limb gap deg | "
-          "kp gap cm | foot heading gap deg | goals |\n|---|---|---|---|---|---|---|")  # fmt: skip
-    for held, f in folds.items():
-        print(
-            f"| {held} | {f['chosen']} | {f['overall_gap_deg']:+.2f} | "
-            f"{f['worst_limb_gap_deg']:+.2f} | {100 * f['kp_gap_m']:+.2f} | "
-            f"{f['heading_gap_deg']:+.1f} | {f['goals']} |"
-        )
-    chosen = sorted({f["chosen"] for f in folds.values()})
-    print(
-        f"\nchosen: {', '.join(chosen)}; held-out goals met on "
-        f"{sum(f['goals'] for f in folds.values())} of {len(folds)}"
-    )
+    folds = leave_one_out(table, list(points))
+    print_folds(folds)
     args.json.write_text(json.dumps({"seconds": args.seconds, "points": list(points),
                                      "table": table, "folds": folds, "rows": rows},
                                     indent=1, default=float) + "\n")  # fmt: skip

@@ -27,9 +27,9 @@ is against OUR scaled targets, which the peer does not track (it has its own sca
 is printed for ours and mink only.
 
 Why excerpts: the peer solves a new cvxpy/Clarabel problem per SQP iteration, ~10 per frame
-(50 on the first): ~1.2 output frames/s on a quiet core (issue 14), 0.04-0.14 measured here on
-the shared 2-core machine (7-26 min per 61-frame excerpt). The six shipped clips are 2748
-frames at 30 fps: 38 min of one quiet core, 5-19 h here. So the default is the first 2 s of
+(50 on the first): ~1.2 output frames/s on a quiet core (issue 14), 0.04-0.27 measured here on
+the shared 2-core machine (4-26 min per 61-frame excerpt). The six shipped clips are 2748
+frames at 30 fps: 38 min of one quiet core, 3-19 h here. So the default is the first 2 s of
 every clip (``--seconds 0``: whole clips, for a machine that has the hours).
 """
 

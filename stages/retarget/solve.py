@@ -32,7 +32,10 @@ from stages.retarget.solver.selfcollision import (
 #: acceleration like a 10 cm hand error and cut the amplitude of every fast limb motion
 #: (docs/retargeting.md, "Fidelity to the human"; chosen by leave-one-out over the shipped
 #: clips and both robots). The rest pull stays: without it the joints the keypoints do not
-#: determine (wrists) wander.
+#: determine (wrists) wander. ``direction`` weighs the limb-direction residuals (squared
+#: difference of unit vectors, ~ rad^2): 20, chosen by leave-one-out over the shipped clips
+#: and both robots (benchmarks/fidelity_loo.py); without them a keypoint its chain cannot
+#: reach is met by turning the limbs above it away from the human's directions.
 DEFAULT_WEIGHTS: dict[str, float] = {
     "position": 100.0,
     "rotation": 2.0,
@@ -48,14 +51,13 @@ KEYPOINT_SCALE: dict[str, float] = {
     "left_hand": 2.0, "right_hand": 2.0, "left_hip": 0.5, "right_hip": 0.5,
     "left_knee": 1.0, "right_knee": 1.0, "left_foot": 4.0, "right_foot": 4.0,
 }  # fmt: skip
-#: ``rotation`` multiplied per oriented keypoint, on the x and y axes (heading and tilt); the
-#: up axis (tilt alone) keeps the full weight. The feet at 0.1: the human foot frame (toe,
-#: ankle, shin) points the toes where the robot's 2-dof ankle cannot (toe-out against the
-#: knee plane), and at full weight the solver turned the leg after the foot, so the thigh
-#: and shin left the human's directions (docs/retargeting.md, "Fidelity to the human";
-#: chosen by leave-one-out).
+#: ``rotation`` multiplied per oriented keypoint on its x and y axes (heading and tilt); the
+#: up axis (tilt alone) always has the full weight. All 1 (the Frobenius norm of R - R*):
+#: the leave-one-out over the shipped clips kept the feet's heading at full weight. Lower,
+#: the legs follow the human's directions more closely and the toes turn away from the
+#: human's (0.3: up to 9.5 deg more than mink's; benchmarks/fidelity_loo.py).
 HEADING_SCALE: dict[str, float] = {
-    "pelvis": 1.0, "chest": 1.0, "left_foot": 0.1, "right_foot": 0.1,
+    "pelvis": 1.0, "chest": 1.0, "left_foot": 1.0, "right_foot": 1.0,
 }  # fmt: skip
 
 

@@ -24,7 +24,9 @@ iteration). Rules:
   IK keeps every joint ``inset`` x its range inside them (the coupled solve may use the
   whole range). A joint on a limit hides the joints above it from the keypoints (an elbow
   straight at 0 gives the upper-arm twist no gradient), so a pass that parks a joint on a
-  limit cannot bring it back.
+  limit cannot bring it back. The first frame's solve keeps the inset too: from the rest
+  pose without it, Qinglong's right upper-arm twist went onto its limit on the mirrored
+  131_01 and stayed on that branch for the clip (keypoint error 3.4 cm, mink 2.0).
 
 The values (chunk 2, margin 0.08, inset 0.06) were measured on the shipped clips
 (docs/retargeting.md, "Warm start").

@@ -2,6 +2,7 @@
 
     python benchmarks/selfcollision_bench.py                        # every shipped clip, both robots
     python benchmarks/selfcollision_bench.py --robots unitree_g1 --clips 131_03 --no-validate
+    python benchmarks/selfcollision_bench.py --merge a.json b.json   # one table of earlier runs
 
 Per clip and robot, in one run and one process: the ``retarget`` stage (default params, the
 banded solver) with ``self_collision: false`` and ``true`` on the same ingest, each output
@@ -103,21 +104,28 @@ def main() -> int:
     ap.add_argument("--max-seconds", type=float, default=None)
     ap.add_argument("--no-validate", dest="validate", action="store_false")
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "selfcollision_bench.json")
+    ap.add_argument("--merge", nargs="+", type=Path, default=None,
+                    help="no runs: the table of these JSON files (e.g. one per robot, run at once)")
     args = ap.parse_args()
     rows: list[dict] = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for clip in args.clips:
-            motion = load_clip(clip, args.max_seconds)
-            for robot in args.robots:
-                rows += run(robot, clip, motion, args.validate, Path(tmp))
-                print("\n".join(table(rows[-2:]).splitlines()[-2:]), flush=True)
+    if args.merge:
+        for path in args.merge:
+            rows += json.loads(path.read_text())
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            for clip in args.clips:
+                motion = load_clip(clip, args.max_seconds)
+                for robot in args.robots:
+                    rows += run(robot, clip, motion, args.validate, Path(tmp))
+                    print("\n".join(table(rows[-2:]).splitlines()[-2:]), flush=True)
     print("\n" + table(rows))
     on = [r for r in rows if r["self_collision"]]
     ratios = sorted(r["fps_ratio_to_off"] for r in on)
     print(f"self_collision_frames_pct == 0: {sum(r['self_collision_frames_pct'] == 0 for r in on)} of {len(on)}")
-    if args.validate:
+    checked = [r for r in on if r["validate_self_collision_pct"] is not None]
+    if checked:
         print(f"validate self_collision_pct < 5: "
-              f"{sum(r['validate_self_collision_pct'] < 5 for r in on)} of {len(on)}")  # fmt: skip
+              f"{sum(r['validate_self_collision_pct'] < 5 for r in checked)} of {len(checked)}")  # fmt: skip
     print(f"converged: {sum(r['converged'] for r in on)} of {len(on)}; cpu fps ratio on / off: "
           f"median {ratios[len(ratios) // 2]:.2f}, range {ratios[0]:.2f}-{ratios[-1]:.2f}")  # fmt: skip
     args.json.write_text(json.dumps(rows, indent=1, default=float) + "\n")

@@ -142,3 +142,18 @@ def test_other_backends_refuse_the_family(clip: Motion) -> None:
 
     with pytest.raises(ValueError, match="no self_collision family"):
         retarget_nlp(clip, load_robot("unitree_g1"), 30.0, solver="ipopt", self_collision=True)
+
+
+def test_stage_refuses_the_family_on_other_solvers(clip: Motion, tmp_path: Path) -> None:
+    """The stage says which solver has the family, before any solving, and writes nothing."""
+    from runner.errors import StageError
+    from stages.motion import save_motion
+    from stages.retarget.stage import RetargetStage
+
+    save_motion(clip, tmp_path / "in")
+    (tmp_path / "out").mkdir()
+    params = RetargetStage.Params(robot="unitree_g1", solver="ipopt", self_collision=True)
+    with pytest.raises(StageError, match="self_collision: true needs solver: banded"):
+        RetargetStage().run(Inputs(item="c", paths={"c": tmp_path / "in"}, root=ROOT), params,
+                            tmp_path / "out")  # fmt: skip
+    assert not any((tmp_path / "out").iterdir())

@@ -30,15 +30,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
-REPO = Path(__file__).resolve().parents[1]
-ROBOTS = ("qinglong", "unitree_g1")
-CLIPS = {  # item id -> (dataset file, ingest params)
-    "01_01": ("datasets/cmu/bvh/01_01.bvh", "{drop_tpose: true}"),
-    "131_01": ("datasets/cmu/bvh/131_01.bvh", "{drop_tpose: true}"),
-    "131_03": ("datasets/cmu/bvh/131_03.bvh", "{drop_tpose: true}"),
-    "goose-step184_Skeleton0": ("datasets/loong_retarget/goose-step/goose-step184_Skeleton0.bvh", "{drop_tpose: true}"),
-    "dataset-2_wave-left-hand_normal_001": ("datasets/bandai/dataset-2_wave-left-hand_normal_001.bvh", "{}"),
-}  # fmt: skip
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from shipped_clips import CLIPS, REPO, ROBOTS, validate_free  # noqa: E402
 #: official CSV rows on our 30 fps grid: BVH frame 0 (T-pose) is dropped by our ingest, so
 #: our frame j is CSV row 4 j + 2; rows 0..20 are the home pose and the IK's transient
 OFFICIAL_ROWS = slice(22, None, 4)
@@ -53,7 +46,7 @@ def retarget_all(clips: list[str], robots: list[str], work: Path) -> None:
     lines.append("stages:\n")
     for c in clips:
         key = c.replace("-", "_")
-        lines.append(f"  i_{key}: {{uses: ingest, input: d_{key}, params: {CLIPS[c][1]}}}\n")
+        lines.append(f"  i_{key}: {{uses: ingest, input: d_{key}, params: {json.dumps(CLIPS[c][1])}}}\n")
     inputs = "[" + ", ".join(f"i_{c.replace('-', '_')}" for c in clips) + "]"
     for r in robots:
         lines.append(
@@ -99,20 +92,6 @@ def trajectories(clips: list[str], robots: list[str], work: Path):
         yield "walk (official only)", "qinglong", "loong_retarget", walk
 
 
-def validate(traj, controller: str, tmp: Path) -> dict:
-    """``validate`` (free base) of one trajectory; its metrics."""
-    from runner.stage import Inputs
-    from stages.trajectory import save_trajectory
-    from stages.validate.stage import ValidateStage
-
-    src = Path(tempfile.mkdtemp(dir=tmp))
-    out = Path(tempfile.mkdtemp(dir=tmp))
-    save_trajectory(traj, src)
-    params = ValidateStage.Params(mode="free", controller=controller, plots=False)
-    ValidateStage().run(Inputs(item="t", paths={"t": src}), params, out)
-    return json.loads((out / "metrics.json").read_text())
-
-
 def row(clip: str, robot_name: str, method: str, traj, tmp: Path) -> dict:
     from stages.robot import load_robot
     from stages.robot.dynamics import dynamics_metrics, inverse_dynamics
@@ -126,8 +105,8 @@ def row(clip: str, robot_name: str, method: str, traj, tmp: Path) -> dict:
         inverse_dynamics(robot, traj.qpos, traj.fps, 0.8, schedule), robot.joint_names
     )
     dyn_s = time.process_time() - t0
-    pd = validate(traj, "pd", tmp)
-    wbc = validate(traj, "wbc", tmp)
+    pd = validate_free(traj, "pd", tmp)
+    wbc = validate_free(traj, "wbc", tmp)
     return {
         "clip": clip,
         "robot": robot_name,

@@ -1,18 +1,19 @@
 """Benchmark: what ``dynamics: zmp`` costs and buys, beside ``dynamics: none``, same clips.
 
-Per clip and robot, the retarget NLP twice on the same mapped human: ``dynamics: none``
-(the default banded solver) and ``dynamics: zmp`` (the zmp constraint family,
-``stages/retarget/solver/zmp.py``, IPOPT). Columns: keypoint error and jerk
+Per clip and robot, the retarget NLP once per mode on the same mapped human: ``none``
+(kinematic), ``zmp`` (the ZMP family on the default banded solver,
+``stages/retarget/solver/zmp_banded.py``) and, with ``--modes zmp@ipopt``, the zmp
+family's IPOPT form (``stages/retarget/solver/zmp.py``). Columns: keypoint error and jerk
 (``trajectory_metrics``), the ``dynamics`` stage's residual metrics (``zmp_outside_pct``,
 ``zmp_outside_max_m``, ``residual_force_mean_bw``, p95) by its own code on the output with
 its stance schedule, ``validate`` (free base) with ``controller: wbc``: passed and
-``survived_s``, the solve's output frames per second (wall, one process) and whether it
-converged. Also the NLP's point-mass ZMP against the exact multi-body ZMP (RNEA) of the
+``survived_s``, the solve's output frames per CPU-second (per core, the solving process)
+and whether it converged. Also the NLP's point-mass ZMP against the exact multi-body ZMP (RNEA) of the
 same output: their distance (mean, max over contact frames), the error of the family's
 approximation (links' rotational inertia omitted).
 
     OMP_NUM_THREADS=1 python benchmarks/kinodynamic_bench.py [--robots qinglong] [--clips 01_01]
-        [--start-s 0] [--seconds 4] [--json out.json]
+        [--modes none zmp zmp@ipopt] [--start-s 0] [--seconds 4] [--json out.json]
 
 ``--seconds`` cuts each clip to that many seconds from ``--start-s`` (0: the whole clip).
 Prints one table and writes the rows as JSON (default ``benchmarks/kinodynamic_bench.json``).
@@ -23,37 +24,24 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import tempfile
-import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-REPO = Path(__file__).resolve().parents[1]
-ROBOTS = ("qinglong", "unitree_g1")
-CLIPS = {  # item id -> (dataset file, ingest params)
-    "01_01": ("datasets/cmu/bvh/01_01.bvh", {"drop_tpose": True}),
-    "131_01": ("datasets/cmu/bvh/131_01.bvh", {"drop_tpose": True}),
-    "131_03": ("datasets/cmu/bvh/131_03.bvh", {"drop_tpose": True}),
-    "goose-step184_Skeleton0": ("datasets/loong_retarget/goose-step/goose-step184_Skeleton0.bvh", {"drop_tpose": True}),
-    "dataset-2_wave-left-hand_normal_001": ("datasets/bandai/dataset-2_wave-left-hand_normal_001.bvh", {}),
-}  # fmt: skip
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from shipped_clips import CLIPS, REPO, ROBOTS, ingest, validate_free  # noqa: E402
+
+#: ``dynamics`` mode, ``@solver`` when not the default banded one
 MODES = ("none", "zmp")
 FPS = 30.0
 
 
 def load_clip(clip: str, start_s: float, seconds: float, tmp: Path):
-    """The ingested motion of ``clip``, cut to [start_s, start_s + seconds)."""
-    from runner.stage import Inputs
-    from stages.ingest.stage import IngestStage
-    from stages.motion import load_motion
-
-    path, params = CLIPS[clip]
-    out = Path(tempfile.mkdtemp(dir=tmp))
-    IngestStage().run(Inputs(item=clip, paths={clip: REPO / path}, root=REPO),
-                      IngestStage.Params(**params), out)  # fmt: skip
-    m = load_motion(out)
+    """The ingested motion of ``clip``, cut to [start_s, start_s + seconds) (0: whole)."""
+    m = ingest(clip, tmp)
     if seconds <= 0:
         return m
     a = int(round(start_s * m.fps))
@@ -61,27 +49,15 @@ def load_clip(clip: str, start_s: float, seconds: float, tmp: Path):
     return m.replace(root_pos=m.root_pos[a:b], rotations=m.rotations[a:b])
 
 
-def validate_wbc(traj, tmp: Path) -> dict:
-    """``validate`` (free base, ``controller: wbc``) of one trajectory; its metrics."""
-    from runner.stage import Inputs
-    from stages.trajectory import save_trajectory
-    from stages.validate.stage import ValidateStage
-
-    src, out = Path(tempfile.mkdtemp(dir=tmp)), Path(tempfile.mkdtemp(dir=tmp))
-    save_trajectory(traj, src)
-    params = ValidateStage.Params(mode="free", controller="wbc", plots=False)
-    ValidateStage().run(Inputs(item="t", paths={"t": src}), params, out)
-    return json.loads((out / "metrics.json").read_text())
-
-
 def zmp_model_error(robot, qpos, fps: float, support, exact_zmp) -> tuple[float, float]:
     """Mean and max distance (m) between the family's point-mass ZMP and the exact one
     over the frames with contact and a defined exact ZMP."""
     import numpy as np
 
-    from stages.retarget.solver.zmp import build_zmp_model, frame_variables, point_mass_zmp
+    from stages.retarget.solver.body import body_model
+    from stages.retarget.solver.zmp import frame_variables, point_mass_zmp
 
-    zm = build_zmp_model(robot, fps, 0.0)
+    zm = body_model(robot, fps, 0.0)
     X, P = frame_variables(robot, qpos)
     approx = point_mass_zmp(zm, X, P)[0]
     d = np.linalg.norm(approx - exact_zmp, axis=1)
@@ -99,10 +75,8 @@ def row(clip: str, robot_name: str, mode: str, motion, tmp: Path) -> dict:
     from stages.trajectory import RobotTrajectory
 
     robot = load_robot(robot_name)
-    tic = time.perf_counter()
-    res = retarget_nlp(motion, robot, FPS, solver="ipopt" if mode == "zmp" else "banded",
-                       dynamics=mode)  # fmt: skip
-    wall = time.perf_counter() - tic
+    dynamics, _, solver = mode.partition("@")
+    res = retarget_nlp(motion, robot, FPS, solver=solver or "banded", dynamics=dynamics)
     n = len(res.qpos)
     km = trajectory_metrics(robot, res.qpos, FPS, res.targets.positions_m, res.contact)
     schedule = stance_schedule(robot, res.targets.human_feet_m, FPS)
@@ -114,7 +88,7 @@ def row(clip: str, robot_name: str, mode: str, motion, tmp: Path) -> dict:
     traj = RobotTrajectory(FPS, robot.joint_names, res.qpos, robot.name,
                            robot.config.base_body, contacts=schedule[0],
                            foot_names=schedule[1])  # fmt: skip
-    wbc = validate_wbc(traj, tmp)
+    wbc = validate_free(traj, "wbc", tmp)
     return {
         "clip": clip,
         "robot": robot_name,
@@ -132,14 +106,34 @@ def row(clip: str, robot_name: str, mode: str, motion, tmp: Path) -> dict:
         "point_mass_zmp_err_max_m": err_max,
         "wbc_passed": wbc["passed"],
         "wbc_survived_s": wbc["survived_s"],
-        "fps_solved": n / wall,
+        "fps_solved_cpu": n / res.seconds["cpu"],
+        "windows_converged": sum(w.status == "converged" for w in res.windows),
+        "windows": len(res.windows),
     }
+
+
+def warm_up(robot_name: str) -> None:
+    """Compile (or load) the robot's per-frame libraries before any solve is timed."""
+    from stages.retarget.compiled import compiled_frame_model
+    from stages.retarget.solver.body import body_model
+    from stages.robot import load_robot
+
+    robot = load_robot(robot_name)
+    compiled_frame_model(robot)
+    body_model(robot, FPS, 0.02)
+
+
+def write(a: argparse.Namespace, rows: list[dict]) -> None:
+    args = {"clips": a.clips, "robots": a.robots, "modes": a.modes, "start_s": a.start_s,
+            "seconds": a.seconds}
+    a.json.write_text(json.dumps({"args": args, "rows": rows}, indent=1) + "\n")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--robots", nargs="*", default=list(ROBOTS))
     ap.add_argument("--clips", nargs="*", default=list(CLIPS))
+    ap.add_argument("--modes", nargs="*", default=list(MODES))
     ap.add_argument("--start-s", type=float, default=0.0)
     ap.add_argument("--seconds", type=float, default=0.0)
     ap.add_argument("--json", type=Path, default=REPO / "benchmarks/kinodynamic_bench.json")
@@ -150,18 +144,20 @@ def main() -> None:
         for c in a.clips:
             motion = load_clip(c, a.start_s, a.seconds, tmp)
             for r in a.robots:
-                for mode in MODES:
+                warm_up(r)
+                for mode in a.modes:
                     x = row(c, r, mode, motion, tmp)
                     rows.append(x)
-                    print(f"{c:>12} {r:>10} {mode:>4} T {x['frames']:4d} conv {x['converged']!s:5}"
+                    write(a, rows)  # after every row: a stopped run keeps what it measured
+                    print(f"{c:>12} {r:>10} {mode:>9} T {x['frames']:4d} conv {x['converged']!s:5}"
+                          f" ({x['windows_converged']}/{x['windows']} windows)"
                           f" kp {x['keypoint_err_mean_m']:.4f} jerk {x['jerk_mean']:8.0f}"
                           f" zmp_out {x['zmp_outside_pct']:5.1f}% max {x['zmp_outside_max_m']:.3f}"
                           f" res {x['residual_force_mean_bw']:.3f} p95 {x['residual_force_p95_bw']:.3f}"
                           f" pm-err {x['point_mass_zmp_err_mean_m']:.4f}/{x['point_mass_zmp_err_max_m']:.4f}"
                           f" wbc {'PASS' if x['wbc_passed'] else 'fail'} {x['wbc_survived_s']:5.2f}s"
-                          f" {x['fps_solved']:6.1f} fr/s", flush=True)  # fmt: skip
-    args = {"clips": a.clips, "robots": a.robots, "start_s": a.start_s, "seconds": a.seconds}
-    a.json.write_text(json.dumps({"args": args, "rows": rows}, indent=1) + "\n")
+                          f" {x['fps_solved_cpu']:6.1f} fr/cpu-s", flush=True)  # fmt: skip
+
 
 
 if __name__ == "__main__":

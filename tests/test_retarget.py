@@ -451,13 +451,13 @@ def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
     o = B.Options(rho_ground=1e3, rho_stance=1e3, rho_velocity=1e3, rho_bounds=1e3,
                   rho_self=1e3)  # fmt: skip
     n_pairs, rows = 6, 12  # self-collision rows (selfcollision.Linearisation), some active
-    mu = B.Multipliers(*(np.abs(rng.normal(size=z.shape))
-                         for z in B.Multipliers.zeros(w, nx, fm.n_ground, n_pairs)))  # fmt: skip
+    mu = B.Multipliers(*(np.abs(rng.normal(size=z.shape))  # the built-in families' arrays
+                         for z in B.Multipliers.zeros(w, nx, fm.n_ground, n_pairs)[:-1]))  # fmt: skip
     z3 = np.zeros((rows, 3))
     lin = Linearisation(X.copy(), np.sort(rng.integers(0, w, rows)), rng.integers(0, n_pairs, rows),
                         1e-3 * rng.normal(size=rows), rng.normal(size=(rows, nx)), z3, z3, z3,
                         np.zeros((rows, nx - 6)), np.zeros(rows), X, np.zeros((w, n_pairs)))  # fmt: skip
-    ev = B._evaluate(fm, X, P)
+    ev = B._evaluate(fm, X, pr)
     tm = B._terms(X, ev, pr, mu, o, lin)
     assert all(int((pi > 0).sum()) > 0 for pi in tm.pi[:4])
     assert 0 < int((tm.pi_self > 0).sum()) < rows
@@ -468,7 +468,7 @@ def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
     d = rng.normal(size=(w, nx))
     d[:2] = 0.0
     eps = 1e-6
-    phi = [B._terms(Y, B._evaluate(fm, Y, P), pr, mu, o, lin).phi
+    phi = [B._terms(Y, B._evaluate(fm, Y, pr), pr, mu, o, lin).phi
            for Y in (X + eps * d, X - eps * d)]  # fmt: skip
     assert (phi[0] - phi[1]) / (2 * eps) == pytest.approx(float(np.sum(G * d)), rel=1e-6)
     M = band.dense()

@@ -12,12 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stages.retarget.solver.zmp import (
-    build_zmp_model,
-    frame_variables,
-    point_mass_zmp,
-    shrunk_sole_points,
-)
+from stages.retarget.solver.body import body_model, shrunk_sole_points
+from stages.retarget.solver.zmp import frame_variables, point_mass_zmp
 from stages.robot import load_robot
 from stages.robot.dynamics import GRAVITY_M_S2, inverse_dynamics, sole_points
 from stages.validate.placement import standing_trajectory
@@ -31,7 +27,7 @@ def robot(request):
 
 
 def test_static_and_accelerating_zmp_are_analytic(robot):
-    zm = build_zmp_model(robot, FPS, 0.02)
+    zm = body_model(robot, FPS, 0.02)
     traj = standing_trajectory(robot, 0.5, fps=FPS)
     dyn = inverse_dynamics(robot, traj.qpos, FPS)
     zmp, acc, _ = point_mass_zmp(zm, *frame_variables(robot, traj.qpos))

@@ -42,9 +42,9 @@ FUNCTIONS: tuple[str, ...] = (
 _LOOP_C = """
 #include <stdlib.h>
 static const long long mf_sizes[%(nout)d] = {%(sizes)s};
-CASADI_SYMBOL_EXPORT int full_loop(long long n, const double* x, const double* p, double** out) {
+CASADI_SYMBOL_EXPORT int %(fn)s_loop(long long n, const double* x, const double* p, double** out) {
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
-  full_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  %(fn)s_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
   const casadi_real** arg = malloc(sizeof(casadi_real*) * (sz_arg + 2));
   casadi_real** res = malloc(sizeof(casadi_real*) * (sz_res + %(nout)d));
   casadi_int* iw = malloc(sizeof(casadi_int) * (sz_iw + 1));
@@ -54,7 +54,7 @@ CASADI_SYMBOL_EXPORT int full_loop(long long n, const double* x, const double* p
     arg[0] = x + k * %(nx)d;
     arg[1] = p + k * %(np)d;
     for (int j = 0; j < %(nout)d; ++j) res[j] = out[j] + k * mf_sizes[j];
-    flag = full(arg, res, iw, w, 0);
+    flag = %(fn)s(arg, res, iw, w, 0);
   }
   free(arg); free(res); free(iw); free(w);
   return flag;
@@ -101,9 +101,11 @@ class FullLoop:
     chunks of two frames, where the per-call overhead is most of the cost).
     """
 
-    def __init__(self, lib: Path, nx: int, n_param: int, shapes: list[tuple[int, int]]) -> None:
+    def __init__(
+        self, lib: Path, nx: int, n_param: int, shapes: list[tuple[int, int]], fn: str = "full"
+    ) -> None:
         self._lib = ctypes.CDLL(str(lib))
-        self._fn = self._lib.full_loop
+        self._fn = getattr(self._lib, f"{fn}_loop")
         self._fn.argtypes = [ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
         self._fn.restype = ctypes.c_int
         self.nx, self.n_param, self.shapes = nx, n_param, shapes
@@ -149,30 +151,36 @@ def _meta(fm: FrameModel) -> dict[str, Any]:
     }
 
 
-def _compile(fm: FrameModel, out: Path) -> None:
+def _write_library(funcs: list[ca.Function], loop: ca.Function, out: Path, meta: dict) -> None:
+    """C code of ``funcs`` plus a loop over frames of ``loop`` (inputs ``(x, p)``), compiled
+    to ``out``, with ``meta`` as its JSON sidecar; both written atomically."""
     compiler = shutil.which("gcc") or shutil.which("cc")
     if compiler is None:
         raise OSError("no C compiler")
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("frame.c", {"with_header": False})
-        for f in FUNCTIONS:
-            cg.add(getattr(fm, f))
+        for f in funcs:
+            cg.add(f)
         cg.generate(tmp + os.sep)
         src = Path(tmp, "frame.c")
-        shapes = [fm.full.size_out(i) for i in range(len(FULL_OUTPUTS))]
-        src.write_text(src.read_text() + _LOOP_C % {
+        shapes = [loop.size_out(i) for i in range(loop.n_out())]
+        src.write_text(src.read_text() + _LOOP_C % {"fn": loop.name(),
             "nout": len(shapes), "sizes": ", ".join(str(r * c) for r, c in shapes),
-            "nx": fm.nx, "np": fm.n_param,
+            "nx": loop.size1_in(0), "np": loop.size1_in(1),
         })  # fmt: skip
         out.parent.mkdir(parents=True, exist_ok=True)
         part = out.with_name(f"{out.name}.{os.getpid()}.part")
         subprocess.run([compiler, "-shared", "-fPIC", "-O1", str(src), "-o", str(part)],
                        check=True, capture_output=True)  # fmt: skip
-        meta = out.with_suffix(".json")
-        meta_part = meta.with_name(f"{meta.name}.{os.getpid()}.part")
-        meta_part.write_text(json.dumps(_meta(fm)))
-        os.replace(meta_part, meta)
+        sidecar = out.with_suffix(".json")
+        meta_part = sidecar.with_name(f"{sidecar.name}.{os.getpid()}.part")
+        meta_part.write_text(json.dumps(meta))
+        os.replace(meta_part, sidecar)
         os.replace(part, out)  # atomic: concurrent processes never load a partial file
+
+
+def _compile(fm: FrameModel, out: Path) -> None:
+    _write_library([getattr(fm, f) for f in FUNCTIONS], fm.full, out, _meta(fm))
 
 
 def _load(lib: Path) -> FrameModel:
@@ -207,3 +215,22 @@ def compiled_frame_model(robot: Any) -> FrameModel:
             return fm
     fm = _CACHE[lib.name] = _load(lib)
     return fm
+
+
+def compiled_loop(build: Any, name: str, key: str) -> FullLoop | None:
+    """The per-frame CasADi function ``build()`` (named ``name``, inputs ``(x, p)``)
+    compiled to C with its loop over frames, cached as ``<cache_dir>/<name>-<key>.so``
+    (``key`` must change with everything the function depends on): a ``FullLoop`` of it,
+    or None without a C compiler."""
+    lib = cache_dir() / f"{name}-{key}.so"
+    meta = lib.with_suffix(".json")
+    if not (lib.exists() and meta.exists()):
+        f = build()
+        shapes = [list(f.size_out(i)) for i in range(f.n_out())]
+        try:
+            _write_library([f], f, lib, {"nx": f.size1_in(0), "n_param": f.size1_in(1),
+                                         "shapes": shapes})  # fmt: skip
+        except (OSError, subprocess.CalledProcessError):
+            return None
+    m = json.loads(meta.read_text())
+    return FullLoop(lib, m["nx"], m["n_param"], [tuple(s) for s in m["shapes"]], name)

@@ -18,7 +18,16 @@ from stages.retarget.compiled import compiled_frame_model
 from stages.retarget.contacts import foot_contacts
 from stages.retarget.frame_model import pack_params
 from stages.retarget.mapping import ORIENTED, Targets, map_motion
-from stages.retarget.solver import Backend, Problem, Windowing, WindowStats, make_backend, solve
+from stages.retarget.solver import (
+    DYNAMICS_BACKENDS,
+    Backend,
+    Problem,
+    Windowing,
+    WindowStats,
+    make_backend,
+    solve,
+    unsupported,
+)
 from stages.retarget.solver.constraints import violated, violations
 from stages.retarget.solver.problem import CONVERGED, objective
 from stages.retarget.solver.selfcollision import (
@@ -156,6 +165,7 @@ def retarget_nlp(
     zmp_margin_m: float = 0.02,
     self_collision: bool = False,
     self_collision_margin_m: float = SELF_COLLISION_MARGIN_M,
+    mu: float = 0.8,
 ) -> Result:
     """Retarget one clip by the windowed whole-trajectory NLP.
 
@@ -165,8 +175,10 @@ def retarget_nlp(
     backend for this robot (a benchmark reuses one so that IPOPT's and fatrop's NLPs are
     built once per window length, as within one long clip). ``seconds["cpu"]`` is the CPU time of
     this process and of the workers it forked: on a loaded machine it measures the
-    per-core cost that wall time does not. ``dynamics``: ``none`` (kinematic) or ``zmp`` (the ``zmp`` constraint family,
-    ``solver.zmp``, with the support polygon shrunk by ``zmp_margin_m``).
+    per-core cost that wall time does not. ``dynamics``: ``none`` (kinematic) or ``zmp`` (the
+    ZMP in the stance schedule's support polygon shrunk by ``zmp_margin_m``, a ballistic
+    COM in flight: ``solver.zmp_banded``, ``solver.zmp``; ``solver.DYNAMICS_BACKENDS``
+    says which solver takes which mode).
     ``self_collision``: the ``self_collision_m`` family (``solver.selfcollision``: every
     pair of the robot's collision geoms at least ``self_collision_margin_m`` apart; the
     ``banded`` solver only).
@@ -177,19 +189,21 @@ def retarget_nlp(
     targets = map_motion(motion, robot, fps, skeleton, mapping_overrides)
     contact = foot_contacts(targets.human_feet_m, fps)
     fm = compiled_frame_model(robot)
-    support, zm = None, None
-    if dynamics == "zmp":
+    support, dyn = None, None
+    if dynamics != "none":
         from stages.retarget.contacts import stance_schedule
-        from stages.retarget.solver.zmp import build_zmp_model, support_schedule
+        from stages.retarget.solver.body import body_model
+        from stages.retarget.solver.zmp_banded import DynamicsModel
+        from stages.retarget.solver.zmp import support_schedule
 
+        if dynamics not in DYNAMICS_BACKENDS:
+            raise ValueError(unsupported(dynamics, solver))
         support = support_schedule(robot, *stance_schedule(robot, targets.human_feet_m, fps))
-        zm = build_zmp_model(robot, fps, zmp_margin_m)
-    elif dynamics != "none":
-        raise ValueError(f"dynamics {dynamics!r}: use none or zmp")
+        dyn = DynamicsModel(dynamics, body_model(robot, fps, zmp_margin_m))
     if self_collision and solver not in SELF_COLLISION_BACKENDS:
         raise ValueError(f"solver {solver!r} has no self_collision family; use solver: banded")
     sc = self_collision_model(robot, self_collision_margin_m) if self_collision else None
-    backend = backend or make_backend(solver, fm, robot, solver_options, zm)
+    backend = backend or make_backend(solver, fm, robot, solver_options, dyn)
     P, q_ref = make_params(robot, targets, w)
     _, base_pos = base_reference(robot, targets)
     t_map = time.perf_counter() - tic
@@ -205,7 +219,7 @@ def retarget_nlp(
     s_acc[0:6] = np.sqrt(w["base_acceleration"]) * fps**2
     vel = np.minimum(lim.velocity_rad_s, 1e3) * 0.99 / fps
     pr = Problem(fm, np.ascontiguousarray(P.T), x0.T.copy(), s_acc, lower, upper, vel, contact,
-                 support, zm, sc)  # fmt: skip
+                 support, dyn, sc)  # fmt: skip
     tic = time.perf_counter()
     x, stats = solve(pr, backend, Windowing(window, overlap), workers)
     t_nlp = time.perf_counter() - tic

@@ -37,9 +37,10 @@ class RetargetParams(Params):
     csv_layout: Literal["auto", "openloong", "unitree_lafan", "plain"] = "auto"
     # floor friction coefficient of the dynamics metrics (the ``dynamics`` stage's ``mu``)
     mu: float = Field(0.8, gt=0)
-    # dynamics in the NLP: none (kinematic) or zmp (ZMP in the shrunk support polygon,
-    # ballistic COM in flight: solver/zmp.py; needs solver: ipopt)
-    dynamics: Literal["none", "zmp"] = "none"
+    # dynamics in the NLP: none (kinematic), zmp (ZMP in the shrunk support polygon,
+    # ballistic COM in flight) or centroidal (contact forces at the sole points in friction
+    # cones); solver.DYNAMICS_BACKENDS says which solver runs which (docs/retargeting.md)
+    dynamics: Literal["none", "zmp", "centroidal"] = "none"
     zmp_margin_m: float = Field(0.02, ge=0)  # the support polygon shrunk by this, m
     # every pair of the robot's own collision geoms kept self_collision_margin_m apart
     # (solver/selfcollision.py; solver: banded only)
@@ -74,9 +75,14 @@ class RetargetStage(Stage):
 
     @classmethod
     def check(cls, params: RetargetParams, root: Path) -> list[ParamProblem]:
+        from stages.retarget.solver import unsupported
         from stages.robot.config import unknown_robots
 
-        return unknown_robots(params, root, "robot")
+        problems = unknown_robots(params, root, "robot")
+        why = unsupported(params.dynamics, params.solver)
+        if why:
+            problems.append(ParamProblem("dynamics", f"{why}; set params.solver"))
+        return problems
 
     @classmethod
     def depends_on(cls, params: RetargetParams, root: Path) -> list[Path]:
@@ -108,14 +114,8 @@ class RetargetStage(Stage):
         from stages.retarget.solve import DEFAULT_WEIGHTS, retarget_nlp
         from stages.retarget.write import check_layout, write_item
 
-        from stages.retarget.solver import ZMP_BACKENDS
         from stages.retarget.solver.selfcollision import SELF_COLLISION_BACKENDS
 
-        if params.dynamics != "none" and params.solver not in ZMP_BACKENDS:
-            raise StageError(
-                f"params.dynamics: {params.dynamics} needs solver: {' or '.join(ZMP_BACKENDS)}"
-                f" (solver {params.solver} has no zmp constraint family); set params.solver"
-            )
         if params.self_collision and params.solver not in SELF_COLLISION_BACKENDS:
             raise StageError(
                 f"params.self_collision: true needs solver: {' or '.join(SELF_COLLISION_BACKENDS)}"

@@ -23,27 +23,53 @@ from stages.retarget.solver.windows import Backend, Windowing, solve
 BACKENDS: tuple[str, ...] = ("banded", "fatrop", "ipopt")
 
 
-#: The backends that take the ``zmp`` constraint family (``dynamics: zmp``).
-ZMP_BACKENDS: tuple[str, ...] = ("ipopt",)
+#: The backends that take each ``dynamics`` constraint family (retarget param ``dynamics``).
+DYNAMICS_BACKENDS: dict[str, tuple[str, ...]] = {
+    "none": BACKENDS,
+    "zmp": ("banded", "ipopt"),
+    "centroidal": (),  # not built yet (docs/retargeting.md, "Dynamics in the NLP")
+}
+
+
+def unsupported(dynamics: str, solver: str) -> str | None:
+    """Why ``solver`` cannot run ``dynamics`` (one line), or None when it can."""
+    ok = DYNAMICS_BACKENDS.get(dynamics)
+    if ok is None:
+        return f"dynamics {dynamics!r}: use one of {', '.join(DYNAMICS_BACKENDS)}"
+    if not ok:
+        return f"dynamics: {dynamics} is not implemented on any solver yet; use dynamics: zmp"
+    if solver not in ok:
+        return f"dynamics: {dynamics} runs on solver {' or '.join(ok)}, not {solver}"
+    return None
 
 
 def make_backend(
-    name: str, fm: FrameModel, robot: Any, options: dict[str, Any] | None = None, zm: Any = None
+    name: str,
+    fm: FrameModel,
+    robot: Any,
+    options: dict[str, Any] | None = None,
+    dynamics: Any = None,
 ) -> Backend:
     """The backend called ``name`` for the robot whose (compiled) frame model is ``fm``;
-    ``options`` are the solver's own options (IPOPT's ``ipopt.*``, fatrop's names); ``zm``
-    the ``zmp.ZmpModel`` when the zmp family is on (``ZMP_BACKENDS`` only)."""
-    if zm is not None and name not in ZMP_BACKENDS:
-        raise ValueError(
-            f"solver {name!r} has no zmp constraint family; use solver: {ZMP_BACKENDS[0]}"
-        )
+    ``options`` are the solver's own options (IPOPT's ``ipopt.*``, fatrop's names);
+    ``dynamics`` the ``zmp_banded.DynamicsModel`` of ``dynamics: zmp``
+    (``DYNAMICS_BACKENDS``)."""
+    if dynamics is not None and (why := unsupported(dynamics.mode, name)):
+        raise ValueError(why)
     if name == "banded":
         from stages.retarget.solver.banded import Banded
 
-        return Banded(fm)
+        from stages.retarget.solver.zmp_banded import ZmpFamily
+
+        return Banded(fm, families=() if dynamics is None else (ZmpFamily(dynamics),))
     if name == "ipopt":
         from stages.retarget.solver.ipopt import Ipopt
 
+        zm = None
+        if dynamics is not None:
+            from stages.retarget.solver.zmp import build_zmp_model
+
+            zm = build_zmp_model(robot, dynamics.body.fps, dynamics.body.margin_m)
         return Ipopt(fm, options, zm)
     if name == "fatrop":
         from stages.retarget.frame_model import frame_model
@@ -53,5 +79,5 @@ def make_backend(
     raise ValueError(f"solver {name!r}: use one of {', '.join(BACKENDS)}")
 
 
-__all__ = ["BACKENDS", "ZMP_BACKENDS", "Backend", "Problem", "Window", "WindowInfo", "WindowStats", "Windowing",
-           "make_backend", "solve"]  # fmt: skip
+__all__ = ["BACKENDS", "DYNAMICS_BACKENDS", "Backend", "Problem", "Window", "WindowInfo",
+           "WindowStats", "Windowing", "make_backend", "solve", "unsupported"]  # fmt: skip

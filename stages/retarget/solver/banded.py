@@ -24,7 +24,12 @@ Levenberg-Marquardt steps on the banded system:
   inequalities of the same kind on an active set of (frame, pair) rows found by MuJoCo's
   narrow phase, re-evaluated at every trial point (``SelfCollisionModel.update``), and a
   window converges only when the exact distances hold. They are per frame: the band is
-  unchanged.
+  unchanged;
+* any further families (``families.BandedFamily``: e.g. the ZMP family of ``dynamics:
+  zmp``, ``zmp_banded.ZmpFamily``) give rows by frame groups, inequalities and
+  equalities of the same two kinds with their own multipliers; a family whose groups span
+  three frames (central-difference accelerations) couples frames t and t + 2 by whole
+  blocks, so the band's half-width grows from ``2 nx`` to ``3 nx - 1`` for its windows.
 
 Each iteration is one evaluation of the fused compiled per-frame function over the window
 (``compiled.evaluate_full``), one band assembly (block writes through strided views of
@@ -47,6 +52,7 @@ from scipy.linalg import lapack
 
 from stages.retarget.compiled import evaluate_full
 from stages.retarget.frame_model import FrameModel
+from stages.retarget.solver.families import EQUALITY, INEQUALITY, BandedFamily, Rows
 from stages.retarget.solver.problem import CONVERGED, MAX_ITER, STALLED, Window, WindowInfo
 from stages.retarget.solver.selfcollision import Linearisation
 
@@ -64,6 +70,7 @@ class Options(NamedTuple):
     rho_velocity: float = 1e5
     rho_bounds: float = 1e5
     rho_self: float = 1e6
+    rho_family: float = 1.0  # x each extra family's own rho (families.py)
     tol_ground_m: float = 1e-3  # the stage lifts the base by what is left (solve.py)
     tol_stance_m: float = 1e-4  # per frame; the stance phases' slide is checked after the solve
     tol_velocity_ratio: float = 3e-3  # of each joint's limit, as the velocity family measures it
@@ -91,13 +98,22 @@ class Multipliers(NamedTuple):
     bnd_hi: np.ndarray
     stance: np.ndarray  # (W - 1, 4)
     self_collision: np.ndarray  # (W, n_pairs) per candidate pair of selfcollision.py
+    family: tuple[np.ndarray, ...] = ()  # (W - span + 1, m) per extra family (families.py)
 
     @classmethod
-    def zeros(cls, w: int, nx: int, n_ground: int, n_pairs: int = 0) -> Multipliers:
+    def zeros(
+        cls,
+        w: int,
+        nx: int,
+        n_ground: int,
+        n_pairs: int = 0,
+        families: tuple[BandedFamily, ...] = (),
+    ) -> Multipliers:
         nj = nx - 6
         z = np.zeros
+        fam = tuple(z((max(w - f.span + 1, 0), f.m)) for f in families)
         return cls(z((w, n_ground)), z((w - 1, nj)), z((w - 1, nj)), z((w, nx)), z((w, nx)),
-                   z((w - 1, 4)), z((w, n_pairs)))  # fmt: skip
+                   z((w - 1, 4)), z((w, n_pairs)), fam)  # fmt: skip
 
 
 class Info(NamedTuple):
@@ -119,16 +135,43 @@ class _Eval(NamedTuple):
     Jg: np.ndarray  # (W, ng, nx)
     F: np.ndarray  # (W, 4)
     JF: np.ndarray  # (W, 4, nx)
+    fam: tuple[Rows, ...] = ()  # the extra families' rows, held frames masked
 
 
-def _evaluate(fm: FrameModel, X: np.ndarray, P: np.ndarray) -> _Eval:
-    r, H, grad, g, Jg, F, JF = evaluate_full(fm, X, P)
-    return _Eval(r[:, :, 0], H, grad[:, :, 0], g[:, :, 0], Jg, F[:, :, 0], JF)
+def _evaluate(
+    fm: FrameModel, X: np.ndarray, pr: Window, families: tuple[BandedFamily, ...] = ()
+) -> _Eval:
+    r, H, grad, g, Jg, F, JF = evaluate_full(fm, X, pr.P)
+    fam = tuple(_masked(f.rows(X, pr), f.span, pr) for f in families)
+    return _Eval(r[:, :, 0], H, grad[:, :, 0], g[:, :, 0], Jg, F[:, :, 0], JF, fam)
+
+
+def _masked(rows: Rows, span: int, pr: Window) -> Rows:
+    """Rows with no derivative in held frames; groups of held frames only are absent."""
+    w = len(rows.c) + span - 1
+    free = np.ones(w, bool)
+    free[: pr.n_fixed] = False
+    free[w - pr.n_fixed_tail :] = False
+    if not len(rows.c):
+        return rows
+    groups = np.lib.stride_tricks.sliding_window_view(free, span)  # (R, span)
+    J = rows.J * groups[:, None, :, None]
+    kind = np.where(groups.any(axis=1)[:, None], rows.kind, 0)
+    return Rows(rows.c, J, kind)
+
+
+def _half_width(nx: int, families: tuple[BandedFamily, ...]) -> int:
+    """Band half-width: accelerations couple frames t and t + 2 by their diagonals only
+    (``2 nx``); a family of groups of three frames couples them by whole blocks."""
+    if any(f.span > 3 for f in families):
+        raise ValueError("banded: a constraint family couples at most 3 frames")
+    return 3 * nx - 1 if any(f.span == 3 for f in families) else 2 * nx
 
 
 class _Band:
-    """A symmetric (W nx)-square matrix of half-bandwidth u = 2 nx in LAPACK's upper band
-    storage, with views of its blocks (allocated once per window, refilled every iteration).
+    """A symmetric (W nx)-square matrix of half-bandwidth u (``2 nx``, or ``3 nx - 1`` with a
+    three-frame family) in LAPACK's upper band storage, with views of its blocks (allocated
+    once per window, refilled every iteration).
 
     ``cols[c, k]`` is entry (c - u + k, c): the C-ordered (W nx, u + 1) buffer is the
     F-ordered (u + 1, W nx) array ``dpbtrf`` factorises in place. In that buffer entry
@@ -141,13 +184,14 @@ class _Band:
       upper triangles the compiled functions return, as they are in memory;
     * ``next_blocks[t, j, i]`` is entry (t nx + i, (t + 1) nx + j): the transposed (t, t + 1)
       block;
+    * ``second_blocks[t, j, i]`` (``u >= 3 nx - 1`` only) is entry (t nx + i, (t + 2) nx + j);
     * ``diag``, ``next_diag``, ``second_diag``: the diagonals of the (t, t), (t, t + 1) and
       (t, t + 2) blocks, (W, nx), (W - 1, nx) and (W - 2, nx).
     """
 
-    def __init__(self, w: int, nx: int) -> None:
-        u = 2 * nx
-        self.w, self.nx = w, nx
+    def __init__(self, w: int, nx: int, u: int | None = None) -> None:
+        u = 2 * nx if u is None else u
+        self.w, self.nx, self.u = w, nx, u
         self.buf = np.zeros(w * nx * (u + 1))
         self.cols = self.buf.reshape(w * nx, u + 1)
         e, frame = self.buf.itemsize, nx * (u + 1)  # frame: buffer length of nx columns
@@ -158,11 +202,13 @@ class _Band:
         self.next_blocks = view(nx * u + u, (w1, nx, nx), blocks)
         self.diag = view(u, (w, nx), diags)
         self.next_diag = view(nx * u + u, (w1, nx), diags)
-        self.second_diag = view(2 * frame, (w2, nx), diags)
+        self.second_diag = view(2 * nx * u + u, (w2, nx), diags)
+        if u >= 3 * nx - 1:
+            self.second_blocks = view(2 * nx * u + u, (w2, nx, nx), blocks)
 
     def hold(self, k: int, f: int) -> None:
         """Frames before ``k`` and from ``f`` on become identity rows with no coupling."""
-        nx, u = self.nx, 2 * self.nx
+        nx, u = self.nx, self.u
         if k:
             self.cols[: k * nx] = 0.0
             c = np.arange(k * nx, min(k * nx + u, len(self.cols)))
@@ -214,18 +260,34 @@ class _Terms(NamedTuple):
     local: np.ndarray  # (W,) the merit split by frame (coupling terms on their later frame)
     c_self: np.ndarray  # (R,) linearised self-collision rows (``Linearisation``) >= 0
     pi_self: np.ndarray  # (R,) their multiplier estimates
+    fmu: tuple[np.ndarray, ...] = ()  # per extra family: multiplier estimates (the update)
 
 
 def _rhos(o: Options) -> tuple[float, ...]:
     return (o.rho_ground, o.rho_velocity, o.rho_velocity, o.rho_bounds, o.rho_bounds)
 
 
+def _family_terms(
+    rows: Rows, mu: np.ndarray, rho: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(multiplier estimate, merit per group, violation per group) of one extra family:
+    ``c >= 0`` as the built-in inequalities, ``c = 0`` as the stance rows."""
+    ineq, eq = rows.kind == INEQUALITY, rows.kind == EQUALITY
+    pi = np.where(ineq, np.maximum(0.0, mu - rho * rows.c), 0.0)
+    pe = np.where(eq, mu + rho * rows.c, 0.0)
+    m_in = np.where(ineq, mu, 0.0)
+    part = np.where(ineq, (pi * pi - m_in * m_in) / (2.0 * rho), 0.0)
+    part += np.where(eq, (mu + 0.5 * rho * rows.c) * rows.c, 0.0)
+    viol = np.where(ineq, np.maximum(0.0, -rows.c), 0.0) + np.where(eq, np.abs(rows.c), 0.0)
+    return pe + pi, part.sum(axis=1), viol.max(axis=1, initial=0.0)
+
+
 def _terms(
     X: np.ndarray, ev: _Eval, pr: Window, mu: Multipliers, o: Options,
-    lin: Linearisation | None = None,
+    lin: Linearisation | None = None, families: tuple[BandedFamily, ...] = (),
 ) -> _Terms:
     """Merit value, constraint values, multiplier estimates and violations at X (``lin``:
-    the self-collision rows, none when the family is off)."""
+    the self-collision rows, none when the family is off; ``families``: the extra ones)."""
     lin = lin if lin is not None else Linearisation.empty(X)
     A = pr.s_acc * (X[:-2] - 2.0 * X[1:-1] + X[2:]) if len(X) > 2 else np.zeros((0, X.shape[1]))
     local = 0.5 * np.einsum("ti,ti->t", ev.r, ev.r)
@@ -246,6 +308,12 @@ def _terms(
     mu_self = mu.self_collision[lin.frame, lin.pair]
     pi_self = np.maximum(0.0, mu_self - o.rho_self * c_self)
     local += np.bincount(lin.frame, (pi_self**2 - mu_self**2) / (2.0 * o.rho_self), len(X))
+    fmu, fviol = [], {}
+    for fam, rows, m in zip(families, ev.fam, mu.family):
+        est, part, v = _family_terms(rows, m, fam.rho * o.rho_family)
+        local[fam.span // 2 : fam.span // 2 + len(part)] += part  # on the group's centre
+        fmu.append(est)
+        fviol[fam.key] = float(v.max(initial=0.0))  # groups of held frames are absent
     phi = float(local.sum())
     k, k1 = pr.n_fixed, max(pr.n_fixed - 1, 0)
     f = len(X) - pr.n_fixed_tail  # frames [k, f) are free; pairs [k - 1, f) touch one
@@ -256,8 +324,9 @@ def _terms(
         "bounds_rad": max(neg(c[3][k:f]), neg(c[4][k:f])),
         "stance_m": float(np.abs(e[k1:f]).max()) if e[k1:f].size else 0.0,
         "self_m": neg(c_self[(lin.frame >= k) & (lin.frame < f)]),
+        **fviol,
     }
-    return _Terms(phi, c, tuple(pis), pi_e, A, viol, local, c_self, pi_self)
+    return _Terms(phi, c, tuple(pis), pi_e, A, viol, local, c_self, pi_self, tuple(fmu))
 
 
 def _base_system(
@@ -320,14 +389,18 @@ def _with_inequalities(
     pr: Window,
     o: Options,
     act_self: tuple[Linearisation, np.ndarray] | None = None,
+    families: tuple[BandedFamily, ...] = (),
 ) -> np.ndarray:
     """Gradient, and in ``band`` (a copy of the base system) the matrix, with the quadratic
-    model of the inequalities marked in ``act``: ``(mu - rho (c + dc/dx dx))^2 / (2 rho)``,
-    i.e. gradient ``-(mu - rho c) dc/dx`` and curvature ``rho dc/dx^T dc/dx``; ``act_self``:
-    the self-collision rows and which of them are in the model."""
+    model of the inequalities marked in ``act`` (the five built-in families, then one mask
+    per extra family): ``(mu - rho (c + dc/dx dx))^2 / (2 rho)``, i.e. gradient
+    ``-(mu - rho c) dc/dx`` and curvature ``rho dc/dx^T dc/dx``, and of the extra families'
+    equalities; ``act_self``: the self-collision rows and which of them are in the model."""
     w, nx = G.shape
     k = pr.n_fixed
     G = G.copy()
+    for fam, rows, m, a in zip(families, ev.fam, mu.family, act[5:]):
+        _add_family(G, band, rows, m, a, fam.rho * o.rho_family)
     q = [np.where(a, m - rho * c, 0.0) for m, c, rho, a in zip(mu[:5], tm.c, _rhos(o), act)]
     # Ground rows: dense per frame.
     ag = act[0].copy()
@@ -375,6 +448,41 @@ def _with_inequalities(
     return G
 
 
+def _add_family(
+    G: np.ndarray, band: _Band, rows: Rows, mu: np.ndarray, act: np.ndarray, rho: float
+) -> None:
+    """The quadratic model of one extra family, in place: its equality rows, and its
+    inequality rows marked in ``act``; group r's block (a, b) couples frames r + a, r + b."""
+    n_groups, _, span, nx = rows.J.shape
+    if not n_groups:
+        return
+    eq = rows.kind == EQUALITY
+    on_rows = eq | (act & (rows.kind == INEQUALITY))
+    y = np.where(eq, mu + rho * rows.c, np.where(on_rows, rho * rows.c - mu, 0.0))
+    for a in range(span):
+        G[a : a + n_groups] += np.einsum("rm,rmn->rn", y, rows.J[:, :, a])
+    on = np.flatnonzero(on_rows.any(axis=1))
+    if not on.size:
+        return
+    Ja = (rows.J[on] * on_rows[on][:, :, None, None]).reshape(len(on), -1, span * nx)
+    B = rho * (Ja.transpose(0, 2, 1) @ Ja)  # (groups, span nx, span nx)
+    views = (band.diag_blocks, band.next_blocks, getattr(band, "second_blocks", None))
+    for a in range(span):
+        for b in range(a, span):
+            blk = B[:, a * nx : (a + 1) * nx, b * nx : (b + 1) * nx].transpose(0, 2, 1)
+            if b == a:
+                blk = blk * _lower_mask(nx)
+            views[b - a][on + a] += blk  # distinct frames: no repeated index
+
+
+def _predicted_family(rows: Rows, dx: np.ndarray) -> np.ndarray:
+    """An extra family's row values after the step, linearised."""
+    n_groups, _, span, _ = rows.J.shape
+    if not n_groups:
+        return rows.c
+    return rows.c + sum(rows.J[:, :, a] @ dx[a : a + n_groups, :, None] for a in range(span))[..., 0]
+
+
 def _predicted(tm: _Terms, ev: _Eval, dx: np.ndarray) -> tuple[np.ndarray, ...]:
     """Inequality values after the step, linearised."""
     dd = dx[1:, 6:] - dx[:-1, 6:]
@@ -382,10 +490,10 @@ def _predicted(tm: _Terms, ev: _Eval, dx: np.ndarray) -> tuple[np.ndarray, ...]:
     return (cg, tm.c[1] - dd, tm.c[2] + dd, tm.c[3] + dx, tm.c[4] - dx)
 
 
-def _satisfied(v: dict[str, float], o: Options) -> bool:
+def _satisfied(v: dict[str, float], o: Options, families: tuple[BandedFamily, ...] = ()) -> bool:
     return (v["ground_m"] <= o.tol_ground_m and v["stance_m"] <= o.tol_stance_m
             and v["velocity_ratio"] <= o.tol_velocity_ratio and v["bounds_rad"] <= o.tol_bounds_rad
-            and v["self_m"] <= o.tol_self_m)  # fmt: skip
+            and v["self_m"] <= o.tol_self_m and all(v[f.key] <= f.tol for f in families))  # fmt: skip
 
 
 def _step(
@@ -402,6 +510,7 @@ def _step(
     act: tuple[np.ndarray, ...],
     rounds: int,
     lin: Linearisation,
+    families: tuple[BandedFamily, ...] = (),
 ) -> tuple[np.ndarray | None, tuple[np.ndarray, ...], int]:
     """Damped Gauss-Newton step of the piecewise-quadratic model: the inequalities that
     the step itself would activate are added and the step recomputed (semismooth Newton
@@ -413,7 +522,7 @@ def _step(
     a_self = tm.pi_self > 0
     for r in range(rounds):
         work.buf[:] = base.buf
-        G = _with_inequalities(G0, work, act, tm, ev, mu, pr, o, (lin, a_self))
+        G = _with_inequalities(G0, work, act, tm, ev, mu, pr, o, (lin, a_self), families)
         work.diag += lam[:, None] * (scale + 1e-6)
         n_fact += 1
         sol = work.factor_solve(G)
@@ -427,6 +536,9 @@ def _step(
         tols = (o.tol_ground_m, tol_v, tol_v, o.tol_bounds_rad, o.tol_bounds_rad)
         new = [(m - rho * (c + tol)) > 0 for m, c, rho, tol in
                zip(mu[:5], _predicted(tm, ev, dx), _rhos(o), tols)]  # fmt: skip
+        for fam, rows, m in zip(families, ev.fam, mu.family):
+            rho, c = fam.rho * o.rho_family, _predicted_family(rows, dx)
+            new.append((rows.kind == INEQUALITY) & ((m - rho * (c + fam.tol)) > 0))
         nxt = tuple(a | n for a, n in zip(act, new))  # grow only: the rounds terminate
         c_next = tm.c_self + lin.predicted(dx)
         s_next = a_self | ((mu_self - o.rho_self * (c_next + o.tol_self_m)) > 0)
@@ -442,8 +554,10 @@ def solve_window(
     pr: Window,
     options: Options | None = None,
     mu: Multipliers | None = None,
+    families: tuple[BandedFamily, ...] = (),
 ) -> tuple[np.ndarray, Multipliers, Info]:
-    """Solve one window from X0 (W, nx); the first ``pr.n_fixed`` frames stay as in X0."""
+    """Solve one window from X0 (W, nx); the first ``pr.n_fixed`` frames stay as in X0;
+    ``families``: extra constraint families (``families.py``)."""
     target = options or Options()
     tic = time.perf_counter()
     # Penalty continuation: start soft (the linearised ground heights are poor for large
@@ -457,11 +571,13 @@ def solve_window(
         rho_velocity=target.rho_velocity * s0,
         rho_bounds=target.rho_bounds * s0,
         rho_self=target.rho_self * s0,
+        rho_family=target.rho_family * s0,
     )
     w, nx = X0.shape
     X = X0.copy()
     sc = pr.self_collision
-    mu = mu or Multipliers.zeros(w, nx, fm.n_ground, sc.n_pairs if sc is not None else 0)
+    mu = mu or Multipliers.zeros(w, nx, fm.n_ground, sc.n_pairs if sc is not None else 0,
+                                 families)  # fmt: skip
 
     def linearise(X: np.ndarray, mu: Multipliers) -> Linearisation:
         """The self-collision rows at X (exact MuJoCo distances there)."""
@@ -474,18 +590,21 @@ def solve_window(
         return lin if sc is None else sc.update(lin, X, pr.P, mu.self_collision)
 
     lin = linearise(X, mu)
-    ev = _evaluate(fm, X, pr.P)
-    tm = _terms(X, ev, pr, mu, o, lin)
+    ev = _evaluate(fm, X, pr, families)
+    tm = _terms(X, ev, pr, mu, o, lin, families)
     lam = np.full(w, o.damping)  # LM damping per frame: raised only where the model failed
-    base, work = _Band(w, nx), _Band(w, nx)
+    u = _half_width(nx, families)
+    base, work = _Band(w, nx, u), _Band(w, nx, u)
     n_fact, converged, it = 0, False, 0
     for it in range(1, o.max_iter + 1):  # noqa: B007 (reported after the loop)
         G0, scale = _base_system(ev, tm, pr, o, base)
-        act0 = tuple(p > 0 for p in tm.pi)
+        act0 = tuple(p > 0 for p in tm.pi) + tuple(
+            (r.kind == INEQUALITY) & (e > 0) for r, e in zip(ev.fam, tm.fmu)
+        )
         accepted = False
         for _ in range(4):
             dx, _, nf = _step(G0, base, work, scale, lam, tm, ev, mu, pr, o, act0,
-                              o.active_rounds, lin)  # fmt: skip
+                              o.active_rounds, lin, families)  # fmt: skip
             n_fact += nf
             if dx is None:
                 lam *= 10.0
@@ -494,9 +613,9 @@ def solve_window(
             # model is poor in a few frames: a global line search would stall the rest);
             # then backtrack along the whole step; fall back to more damping.
             Xn = X + dx
-            evn = _evaluate(fm, Xn, pr.P)
+            evn = _evaluate(fm, Xn, pr, families)
             linn = moved(lin, Xn, mu)
-            tmn = _terms(Xn, evn, pr, mu, o, linn)
+            tmn = _terms(Xn, evn, pr, mu, o, linn, families)
             alpha = 1.0
             if tmn.phi <= tm.phi:
                 accepted = True
@@ -507,9 +626,9 @@ def solve_window(
             for alpha in (0.25, 0.4, 0.1):
                 a = np.where(bad, alpha, 1.0)[:, None] if alpha == 0.25 else alpha
                 Xn = X + a * dx
-                evn = _evaluate(fm, Xn, pr.P)
+                evn = _evaluate(fm, Xn, pr, families)
                 linn = moved(lin, Xn, mu)
-                tmn = _terms(Xn, evn, pr, mu, o, linn)
+                tmn = _terms(Xn, evn, pr, mu, o, linn, families)
                 if tmn.phi <= tm.phi:
                     accepted = True
                     break
@@ -528,25 +647,25 @@ def solve_window(
         # problem's optimum is not the answer, its constraint estimate is.
         soft = np.sqrt(target.rho_ground / o.rho_ground)
         if dphi <= o.ftol * soft * max(abs(tm.phi), 1e-9) or np.abs(dx).max() < o.step_tol:
-            if _satisfied(tm.violation, o):
+            if _satisfied(tm.violation, o, families):
                 if sc is None:
                     converged = True
                     break
                 # Judged on exact distances; if they do not hold, the inner solve goes on
                 # with the fresh rows (its multipliers never saw them: no update).
                 lin = linearise(X, mu)
-                tm = _terms(X, ev, pr, mu, o, lin)
-                if _satisfied(tm.violation, o):
+                tm = _terms(X, ev, pr, mu, o, lin, families)
+                if _satisfied(tm.violation, o, families):
                     converged = True
                     break
                 continue
             mu_self = np.zeros_like(mu.self_collision)
             mu_self[lin.frame, lin.pair] = tm.pi_self
-            mu = Multipliers(*tm.pi, tm.pi_e, mu_self)
+            mu = Multipliers(*tm.pi, tm.pi_e, mu_self, tm.fmu)
             o = o._replace(**{k: min(getattr(o, k) * 10.0, getattr(target, k)) for k in
                               ("rho_ground", "rho_stance", "rho_velocity", "rho_bounds",
-                               "rho_self")})  # fmt: skip
-            tm = _terms(X, ev, pr, mu, o, lin)
+                               "rho_self", "rho_family")})  # fmt: skip
+            tm = _terms(X, ev, pr, mu, o, lin, families)
     info = Info(it, n_fact, converged, time.perf_counter() - tic, tm.violation, not accepted)
     return X, mu, info
 
@@ -560,17 +679,25 @@ def _dilate(mask: np.ndarray, k: int) -> np.ndarray:
 
 
 def _shift(
-    mu: Multipliers, offset: int, w: int, nx: int, n_ground: int, n_pairs: int
+    mu: Multipliers,
+    offset: int,
+    w: int,
+    nx: int,
+    n_ground: int,
+    n_pairs: int,
+    families: tuple[BandedFamily, ...] = (),
 ) -> Multipliers:
     """Multipliers of the frames a new window shares with the last one, zeros elsewhere."""
-    new = Multipliers.zeros(w, nx, n_ground, n_pairs)
-    out = []
-    for old, fresh in zip(mu, new):
+    new = Multipliers.zeros(w, nx, n_ground, n_pairs, families)
+
+    def shifted(old: np.ndarray, fresh: np.ndarray) -> np.ndarray:
         k = min(len(old) - offset, len(fresh))
         if k > 0:
             fresh[:k] = old[offset : offset + k]
-        out.append(fresh)
-    return Multipliers(*out)
+        return fresh
+
+    out = [shifted(old, fresh) for old, fresh in zip(mu[:-1], new[:-1])]
+    return Multipliers(*out, tuple(shifted(a, b) for a, b in zip(mu.family, new.family)))
 
 
 class Banded:
@@ -578,18 +705,24 @@ class Banded:
 
     name = "banded"
 
-    def __init__(self, fm: FrameModel, options: Options | None = None) -> None:
-        self.fm, self.options = fm, options or Options()
+    def __init__(
+        self,
+        fm: FrameModel,
+        options: Options | None = None,
+        families: tuple[BandedFamily, ...] = (),
+    ) -> None:
+        self.fm, self.options, self.families = fm, options or Options(), tuple(families)
 
     def solve(
         self, win: Window, X0: np.ndarray, carry: Multipliers | None, effort: int = 1
     ) -> tuple[np.ndarray, Multipliers, WindowInfo]:
         """``effort`` multiplies the iteration limit (retries)."""
         o = self.options._replace(max_iter=self.options.max_iter * effort)
-        X, mu, info = solve_window(self.fm, X0, win, o, carry)
+        X, mu, info = solve_window(self.fm, X0, win, o, carry, self.families)
         status = CONVERGED if info.converged else STALLED if info.stalled else MAX_ITER
         return X, mu, WindowInfo(status, info.iterations, info.seconds, status)
 
     def carry_over(self, mu: Multipliers, offset: int, w: int) -> Multipliers:
         """The multipliers of a window starting ``offset`` frames later, ``w`` frames long."""
-        return _shift(mu, offset, w, self.fm.nx, self.fm.n_ground, mu.self_collision.shape[1])
+        return _shift(mu, offset, w, self.fm.nx, self.fm.n_ground, mu.self_collision.shape[1],
+                      self.families)  # fmt: skip

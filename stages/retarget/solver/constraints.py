@@ -81,11 +81,11 @@ def _stance(e: Evaluation) -> np.ndarray:
 
 
 def _zmp(e: Evaluation) -> np.ndarray:
-    if e.win.zmp is None:
+    if e.win.dynamics is None:
         return np.zeros(len(e.X))
     from stages.retarget.solver.zmp import violation
 
-    return violation(e.win.zmp, e.X, e.win.P, e.win.support)
+    return violation(e.win.dynamics.body, e.X, e.win.P, e.win.support)
 
 
 def _self_collision(e: Evaluation) -> np.ndarray:

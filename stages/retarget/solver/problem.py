@@ -29,8 +29,8 @@ class Window(NamedTuple):
     stance: np.ndarray  # (W - 1, 2) bool: left/right foot fixed between t and t + 1
     n_fixed: int  # leading frames held at their start values
     n_fixed_tail: int = 0  # trailing frames held too (seams between parallel segments)
-    support: np.ndarray | None = None  # (W, P) sole points in contact (dynamics: zmp)
-    zmp: Any = None  # zmp.ZmpModel of the zmp family, or None (no dynamics)
+    support: np.ndarray | None = None  # (W, P) sole points in contact (dynamics != none)
+    dynamics: Any = None  # zmp_banded.DynamicsModel, or None (dynamics: none)
     self_collision: Any = None  # selfcollision.SelfCollisionModel, or None (family off)
 
 
@@ -53,8 +53,8 @@ class Problem(NamedTuple):
     upper: np.ndarray
     vmax: np.ndarray  # (n_joint,) joint velocity limit x frame time, rad
     contact: np.ndarray  # (T, 2) bool human foot contact, left/right
-    support: np.ndarray | None = None  # (T, P) sole points in contact (dynamics: zmp)
-    zmp: Any = None  # zmp.ZmpModel: the zmp constraint family is on (dynamics: zmp)
+    support: np.ndarray | None = None  # (T, P) sole points in contact (dynamics != none)
+    dynamics: Any = None  # zmp_banded.DynamicsModel: a dynamics family is on
     self_collision: Any = None  # selfcollision.SelfCollisionModel: the family is on
 
     @property
@@ -67,7 +67,7 @@ class Problem(NamedTuple):
         sup = self.support[start:end] if self.support is not None else None
         return Window(self.P[start:end], self.s_acc, self.lower, self.upper, self.vmax,
                       self.fm.ground_lower_m, c[1:] & c[:-1], n_fixed, n_fixed_tail,
-                      sup, self.zmp, self.self_collision)  # fmt: skip
+                      sup, self.dynamics, self.self_collision)  # fmt: skip
 
     def segment(self, start: int, end: int) -> Problem:
         """The same problem restricted to frames [start, end)."""

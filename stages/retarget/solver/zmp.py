@@ -40,6 +40,7 @@ from typing import Any, NamedTuple
 import casadi as ca
 import numpy as np
 
+from stages.retarget.solver.body import BodyModel, kinematics, link_and_sole_expressions, mass_links
 from stages.robot.dynamics import (
     GRAVITY_M_S2,
     convex_hull,
@@ -64,48 +65,15 @@ class ZmpModel(NamedTuple):
     margin_m: float
 
 
-def shrunk_sole_points(robot: Any, margin_m: float) -> np.ndarray:
-    """(P, 3) robot.yaml sole points (foot frames) moved ``margin_m`` towards their foot's
-    sole centre along x and y (at most onto it)."""
-    soles = sole_points(robot)
-    out = soles.local_m.copy()
-    for fi in range(len(soles.foot_names)):
-        sel = soles.point_foot == fi
-        centre = out[sel, :2].mean(axis=0)
-        d = out[sel, :2] - centre
-        out[sel, :2] = centre + np.sign(d) * np.maximum(np.abs(d) - margin_m, 0.0)
-    return out
-
-
 def build_zmp_model(robot: Any, fps: float, margin_m: float) -> ZmpModel:
     """The family's functions of the frame model's variables ``(x, p)`` (``frame_model``)."""
-    from stages.retarget.frame_model import frame_model
-    from stages.robot.casadi_kin import casadi_kinematics
-
-    fm = frame_model(robot)  # the SX functions (the compiled ones take numbers only)
-    ck = casadi_kinematics(robot)
-    model = robot.pin_model
-    x = ca.SX.sym("x", fm.nx)
-    p = ca.SX.sym("p", fm.n_param)
-    q = fm.q_full(x, p)
-    ids = [j for j in range(1, model.njoints) if model.inertias[j].mass > 0]
-    links = ca.horzcat(
-        *(ck.joint_p[j] + ca.mtimes(ck.joint_R[j], ca.DM(model.inertias[j].lever)) for j in ids)
-    )
-    soles = sole_points(robot)
-    local = shrunk_sole_points(robot, margin_m)
-    pts = []
-    for fi, name in enumerate(soles.foot_names):
-        pose = ck.body_pose(robot.config.feet[name].body)
-        pb, Rb = pose(ck.q)
-        for pt in local[soles.point_foot == fi]:
-            pts.append(pb + ca.mtimes(Rb, ca.DM(pt)))
+    x, p, links, soles = link_and_sole_expressions(robot, margin_m)
     opts = {"cse": True}
     return ZmpModel(
-        n_points=len(local),
-        links=ca.Function("links", [x, p], [ca.substitute(links, ck.q, q)], opts),
-        soles=ca.Function("soles", [x, p], [ca.substitute(ca.horzcat(*pts), ck.q, q)], opts),
-        masses=np.array([model.inertias[j].mass for j in ids]),
+        n_points=soles.shape[1],
+        links=ca.Function("links", [x, p], [links], opts),
+        soles=ca.Function("soles", [x, p], [soles], opts),
+        masses=np.array([robot.pin_model.inertias[j].mass for j in mass_links(robot)]),
         fps=fps,
         margin_m=margin_m,
     )
@@ -231,41 +199,41 @@ def frame_variables(robot: Any, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 
-def point_mass_zmp(zm: ZmpModel, X: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, ...]:
+def point_mass_zmp(bm: BodyModel, X: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, ...]:
     """Numeric ``(zmp (W, 2), com acceleration (W, 3), shrunk soles (W, P, 3))`` of X (W, nx);
     the ZMP and acceleration are NaN on the first and last frame."""
     w = len(X)
-    L = np.asarray(zm.links.map(w)(X.T, P.T)).reshape(3, w, -1).transpose(1, 2, 0)  # (W, L, 3)
-    S = np.asarray(zm.soles.map(w)(X.T, P.T)).reshape(3, w, -1).transpose(1, 2, 0)
+    kin = kinematics(bm, X, P)
+    L, S, m = kin.links, kin.soles, bm.masses
     zmp = np.full((w, 2), np.nan)
     acc = np.full((w, 3), np.nan)
     if w >= 3:
-        a = (L[:-2] - 2.0 * L[1:-1] + L[2:]) * zm.fps**2  # (W-2, L, 3)
-        fz = (a[..., 2] + GRAVITY_M_S2) * zm.masses
+        a = (L[:-2] - 2.0 * L[1:-1] + L[2:]) * bm.fps**2  # (W-2, L, 3)
+        fz = (a[..., 2] + GRAVITY_M_S2) * m
         p = L[1:-1]
         tot = fz.sum(axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
             for k in range(2):
-                num = (fz * p[..., k] - zm.masses * p[..., 2] * a[..., k]).sum(axis=1)
+                num = (fz * p[..., k] - m * p[..., 2] * a[..., k]).sum(axis=1)
                 zmp[1:-1, k] = num / tot
-        acc[1:-1] = np.einsum("tlk,l->tk", a, zm.masses) / zm.masses.sum()
+        acc[1:-1] = np.einsum("tlk,l->tk", a, m) / m.sum()
     return zmp, acc, S
 
 
-def violation(zm: ZmpModel, X: np.ndarray, P: np.ndarray, support: np.ndarray) -> np.ndarray:
+def violation(bm: BodyModel, X: np.ndarray, P: np.ndarray, support: np.ndarray) -> np.ndarray:
     """(W,) per frame: the ZMP's distance outside the hull of the shrunk sole points in
     contact (m), or in flight the COM acceleration's distance from (0, 0, -g) x dt^2 (m of
     deviation per frame)."""
-    zmp, acc, S = point_mass_zmp(zm, X, P)
+    zmp, acc, S = point_mass_zmp(bm, X, P)
     out = np.zeros(len(X))
     for t in range(1, len(X) - 1):
         on = support[t]
         if on.any():
             dz = acc[t, 2] + GRAVITY_M_S2
             if dz < 0:  # the floor would have to pull
-                out[t] = -dz / zm.fps**2
+                out[t] = -dz / bm.fps**2
             else:
                 out[t] = distance_outside_polygon(zmp[t], convex_hull(S[t, on, :2]))
         else:
-            out[t] = np.linalg.norm(acc[t] - [0.0, 0.0, -GRAVITY_M_S2]) / zm.fps**2
+            out[t] = np.linalg.norm(acc[t] - [0.0, 0.0, -GRAVITY_M_S2]) / bm.fps**2
     return out

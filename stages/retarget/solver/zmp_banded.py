@@ -1,0 +1,179 @@
+"""The banded solver's ZMP family (``dynamics: zmp``): a contact wrench the floor can supply.
+
+``body.needed_wrench`` gives the contact wrench that frames t - 1, t, t + 1 need at frame
+t (point-mass links, body weights); ``win.support`` (the stance schedule) the shrunk sole
+points in contact. ``ZmpFamily`` (``families.BandedFamily``) states "the ZMP is inside
+their support polygon, the floor only pushes; in flight the COM is ballistic" as smooth
+rows a Gauss-Newton model can follow:
+
+* per interior frame in contact, for each edge ``s_j -> s_k`` (counter-clockwise) of the
+  convex hull of the sole points in contact at the current variables,
+  ``cross(s_k - s_j, N - f_z (s_j - o)) / |s_k - s_j| >= 0``, with ``N = f_z (zmp - o)``
+  from the needed moment about ``o`` (the ZMP's distance inside that edge times the
+  vertical force in body weights, m), and ``f_z >= 0``; collinear contact points (a heel
+  or a toe edge alone) get the segment's two end rows as well, a single point two
+  equalities;
+* in flight the needed force is zero (a ballistic COM), three equalities.
+
+Row slot ``j`` is the hull edge that starts at sole point ``j``, so a row keeps its
+multiplier while the hull keeps its vertices (stance feet do not slide). Units: the edge
+rows m (times the vertical force in body weights), the flight and ``f_z`` rows the COM's
+deviation from the ballistic second difference (m per frame^2), as the ``zmp_m`` measure
+(``constraints.py``); the tolerance is half the measure's (the edge rows' force factor
+may be below one).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from stages.retarget.solver.body import BodyModel, Wrench, needed_wrench
+from stages.retarget.solver.families import EQUALITY, INEQUALITY, Rows
+from stages.robot.dynamics import GRAVITY_M_S2
+
+#: Sole points closer than this (m) are one point of the support polygon.
+SAME_POINT_M = 1e-6
+
+
+class DynamicsModel(NamedTuple):
+    """What a window needs of ``dynamics: zmp``: the mode and the point-mass body (the
+    stance schedule is the window's ``support``)."""
+
+    mode: str  # zmp
+    body: BodyModel
+
+
+# --------------------------------------------------------------------------- banded family
+def _cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def hull_edges(S: np.ndarray, on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame, the counter-clockwise hull edge leaving each sole point in contact.
+
+    S (R, P, 2), on (R, P) -> (next (R, P) int: the edge's end point, has (R, P) bool).
+    ``j -> k`` is an edge when no point in contact is right of it; of collinear ends the
+    farthest. Collinear or coincident points (no area) give edges both ways, or none.
+    """
+    E = S[:, None, :, :] - S[:, :, None, :]  # E[r, j, k] = S_k - S_j
+    length = np.linalg.norm(E, axis=-1)
+    cr = _cross2(E[:, :, :, None, :], E[:, :, None, :, :])  # [r, j, k, l]
+    tol = 1e-9 * np.maximum(length[..., None], 1.0)
+    left = (cr >= -tol) | ~on[:, None, None, :]
+    valid = on[:, :, None] & on[:, None, :] & (length > SAME_POINT_M) & left.all(axis=-1)
+    score = np.where(valid, length, -1.0)
+    return score.argmax(axis=2), valid.any(axis=2)
+
+
+class ZmpFamily:
+    """``BandedFamily`` of ``dynamics: zmp`` (the module docstring), rows per interior frame:
+    P hull edges, 2 segment ends (or point equalities), ``f_z >= 0``, 3 flight rows."""
+
+    span = 3
+    key = "zmp_rows_m"
+
+    def __init__(self, dm: DynamicsModel, rho: float = 1e4, tol: float = 5e-4) -> None:
+        self.dm, self.rho, self.tol = dm, rho, tol
+        self.n_points = len(dm.body.point_foot)
+        self.m = self.n_points + 6
+
+    def rows(self, X: np.ndarray, win: Any) -> Rows:
+        w, nx = X.shape
+        n, P = max(w - 2, 0), self.n_points
+        c, J = np.zeros((n, self.m)), np.zeros((n, self.m, 3, nx))
+        kind = np.zeros((n, self.m), int)
+        if not n:
+            return Rows(c, J, kind)
+        wr = needed_wrench(self.dm.body, X, win.P)
+        on = np.asarray(win.support[1:-1], bool)
+        contact = on.any(axis=1)
+        fl = ~contact  # flight: the contact force is zero
+        per_frame = GRAVITY_M_S2 / self.dm.body.fps**2  # body weights -> COM m per frame^2
+        c[fl, P + 3 :] = wr.w[fl, :3] * per_frame
+        J[fl, P + 3 :] = wr.J[fl, :3] * per_frame
+        kind[fl, P + 3 :] = EQUALITY
+        c[contact, P + 2] = wr.w[contact, 2] * per_frame  # f_z >= 0
+        J[contact, P + 2] = wr.J[contact, 2] * per_frame
+        kind[contact, P + 2] = INEQUALITY
+        if contact.any():
+            self._polygon_rows(wr, on, c, J, kind)
+        return Rows(c, J, kind)
+
+    def _polygon_rows(
+        self, wr: Wrench, on: np.ndarray, c: np.ndarray, J: np.ndarray, kind: np.ndarray
+    ) -> None:
+        """The hull-edge, segment-end and point rows of the frames in contact, in place."""
+        P, lever = self.n_points, self.dm.body.lever_m
+        n = len(on)
+        q = wr.kin.soles[1:-1, :, :2] - wr.origin[:, None, :2]  # (R, P, 2) from o
+        Jq = wr.kin.J_soles[1:-1, :, :2]  # (R, P, 2, nx) in x(t)
+        # N = f_z (zmp - o) = (-n_y, n_x) x lever, body weights x m
+        N = np.stack([-wr.w[:, 4], wr.w[:, 3]], axis=1) * lever  # (R, 2)
+        JN = np.stack([-wr.J[:, 4], wr.J[:, 3]], axis=1) * lever  # (R, 2, 3, nx)
+        fz, Jfz = wr.w[:, 2], wr.J[:, 2]  # (R,), (R, 3, nx)
+        V = N[:, None, :] - fz[:, None, None] * q  # (R, P, 2): v_j = N - f_z q_j
+        JV = JN[:, None] - Jfz[:, None, None] * q[:, :, :, None, None]  # (R, P, 2, 3, nx)
+        JV[:, :, :, 1] -= fz[:, None, None, None] * Jq
+        nxt, has = hull_edges(q, on)
+        has &= on.any(axis=1)[:, None]
+        both = has & np.take_along_axis(has, nxt, axis=1)
+        flat = np.zeros(n, bool)  # frames whose contact points have no area
+        for r in np.flatnonzero(both.any(axis=1)):
+            flat[r] = bool((nxt[r, nxt[r]] == np.arange(P))[both[r]].any())
+        single = on.any(axis=1) & ~has.any(axis=1)
+        area = has & ~flat[:, None]
+        r_i, j_i = np.nonzero(area)
+        k_i = nxt[r_i, j_i]
+        self._edge_rows(r_i, j_i, k_i, j_i, q, Jq, V, JV, c, J, kind)
+        for r in np.flatnonzero(flat):  # a segment: both edges of its ends and the ends
+            pts = np.flatnonzero(on[r])
+            Q = q[r, pts]
+            d = np.linalg.norm(Q[:, None] - Q[None], axis=-1)
+            a, b = np.unravel_index(d.argmax(), d.shape)
+            j0, j1 = pts[a], pts[b]
+            rr = np.array([r, r])
+            self._edge_rows(rr, np.array([j0, j1]), np.array([j1, j0]), np.array([j0, j1]),
+                            q, Jq, V, JV, c, J, kind)  # fmt: skip
+            e = q[r, j1] - q[r, j0]
+            L = np.linalg.norm(e)
+            de = Jq[r, j1] - Jq[r, j0]  # (2, nx)
+            for slot, j, sign in ((P, j0, 1.0), (P + 1, j1, -1.0)):
+                c[r, slot] = sign * V[r, j] @ e / L
+                J[r, slot] = sign * np.einsum("k,kan->an", e, JV[r, j]) / L
+                J[r, slot, 1] += sign * (V[r, j] @ de) / L - c[r, slot] * (e @ de) / L**2
+                kind[r, slot] = INEQUALITY
+        for r in np.flatnonzero(single):  # one point: the ZMP on it
+            j = np.flatnonzero(on[r])[0]
+            c[r, P : P + 2] = V[r, j]
+            J[r, P : P + 2] = JV[r, j]
+            kind[r, P : P + 2] = EQUALITY
+
+    @staticmethod
+    def _edge_rows(
+        r: np.ndarray,
+        j: np.ndarray,
+        k: np.ndarray,
+        slot: np.ndarray,
+        q: np.ndarray,
+        Jq: np.ndarray,
+        V: np.ndarray,
+        JV: np.ndarray,
+        c: np.ndarray,
+        J: np.ndarray,
+        kind: np.ndarray,
+    ) -> None:
+        """Rows ``cross(e, v_j) / |e| >= 0`` of edges j -> k at frames r, in place."""
+        if not len(r):
+            return
+        e = q[r, k] - q[r, j]  # (n, 2)
+        L = np.linalg.norm(e, axis=1)
+        v, Jv = V[r, j], JV[r, j]  # (n, 2), (n, 2, 3, nx)
+        c[r, slot] = _cross2(e, v) / L
+        Jc = (e[:, 0, None, None] * Jv[:, 1] - e[:, 1, None, None] * Jv[:, 0]) / L[:, None, None]
+        de = Jq[r, k] - Jq[r, j]  # (n, 2, nx) in x(t)
+        Jc[:, 1] += (de[:, 0] * v[:, 1, None] - de[:, 1] * v[:, 0, None]) / L[:, None]
+        Jc[:, 1] -= (c[r, slot] / L**2)[:, None] * np.einsum("ik,ikn->in", e, de)
+        J[r, slot] = Jc
+        kind[r, slot] = INEQUALITY

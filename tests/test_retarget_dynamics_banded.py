@@ -1,0 +1,154 @@
+"""Dynamics in the banded solver: the point-mass body model (``solver/body.py``), the ZMP
+family's rows (``solver/zmp_banded.py``) and the dynamics/solver check at load.
+
+Jacobians are checked against central finite differences of the same functions; the
+needed wrench against the multi-body ZMP the ``zmp`` family's IPOPT form uses
+(``zmp.point_mass_zmp``); the family's rows against the polygon distance they stand for.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stages.retarget.solver.body import body_model, needed_wrench
+from stages.retarget.solver.families import ABSENT, EQUALITY, INEQUALITY
+from stages.retarget.solver.zmp_banded import DynamicsModel, ZmpFamily, hull_edges
+from stages.retarget.solver.zmp import frame_variables, point_mass_zmp
+from stages.robot import load_robot
+from stages.validate.placement import standing_trajectory
+
+FPS = 30.0
+
+
+@pytest.fixture(scope="module")
+def g1():
+    return load_robot("unitree_g1")
+
+
+@pytest.fixture(scope="module")
+def window(g1):
+    """A perturbed standing pose over 8 frames, its parameters with a pelvis target."""
+    traj = standing_trajectory(g1, 8 / FPS, fps=FPS)
+    X, P = frame_variables(g1, traj.qpos[:8])
+    rng = np.random.default_rng(3)
+    X = X + rng.normal(0.0, 0.01, X.shape)
+    bm = body_model(g1, FPS, 0.02)
+    P[:, bm.pelvis] = X[:, :3] + [0.02, -0.01, 0.0]
+    return bm, X, P
+
+
+def test_needed_wrench_jacobian_and_zmp(window) -> None:
+    bm, X, P = window
+    wr = needed_wrench(bm, X, P)
+    # the ZMP of the needed wrench is the point-mass multi-body ZMP
+    f = wr.w[:, :3] * bm.mass * 9.81
+    n = wr.w[:, 3:] * bm.mass * 9.81 * bm.lever_m + np.cross(wr.origin, f)  # about (0, 0, 0)
+    zmp = np.stack([-n[:, 1] / f[:, 2], n[:, 0] / f[:, 2]], axis=1)
+    np.testing.assert_allclose(zmp, point_mass_zmp(bm, X, P)[0][1:-1], atol=1e-9)
+    eps = 1e-6
+    for t, k in [(2, 0), (3, 2), (4, 5), (3, 12), (5, 20)]:
+        Xp, Xm = X.copy(), X.copy()
+        Xp[t, k] += eps
+        Xm[t, k] -= eps
+        fd = (needed_wrench(bm, Xp, P).w - needed_wrench(bm, Xm, P).w) / (2 * eps)
+        for a in range(3):  # group t - 1 - a + 1 has frame t at offset a
+            g = t - a
+            if 0 <= g < len(wr.w):
+                np.testing.assert_allclose(wr.J[g, :, a, k], fd[g], rtol=1e-5, atol=1e-5)
+
+
+def test_zmp_rows_jacobian_and_meaning(window) -> None:
+    bm, X, P = window
+    w = len(X)
+    support = np.ones((w, len(bm.point_foot)), bool)
+    support[4] = bm.point_foot == 0  # left foot only
+    support[5] = False  # flight
+    win = type("Win", (), {"P": P, "support": support})()
+    fam = ZmpFamily(DynamicsModel("zmp", bm))
+    rows = fam.rows(X, win)
+    Pn = len(bm.point_foot)
+    assert (rows.kind[4, Pn + 3 :] == EQUALITY).all()  # frame 5 in flight: f = 0
+    assert (rows.kind[0, Pn + 3 :] == ABSENT).all() and rows.kind[0, Pn + 2] == INEQUALITY
+    # an edge row is the ZMP's distance inside that edge times the vertical force
+    zmp = point_mass_zmp(bm, X, P)[0]
+    wr = needed_wrench(bm, X, P)
+    S = wr.kin.soles[:, :, :2]
+    nxt, has = hull_edges(S[1:-1], support[1:-1])
+    for r in (0, 2):
+        for j in np.flatnonzero(has[r]):
+            a, b = S[r + 1, j], S[r + 1, nxt[r, j]]
+            e = (b - a) / np.linalg.norm(b - a)
+            d = e[0] * (zmp[r + 1, 1] - a[1]) - e[1] * (zmp[r + 1, 0] - a[0])
+            assert rows.c[r, j] == pytest.approx(d * wr.w[r, 2], abs=1e-9)
+    eps = 1e-6
+    for t, k in [(2, 0), (3, 1), (3, 9), (4, 16), (5, 2), (6, 22)]:
+        Xp, Xm = X.copy(), X.copy()
+        Xp[t, k] += eps
+        Xm[t, k] -= eps
+        rp, rm = fam.rows(Xp, win), fam.rows(Xm, win)
+        for a in range(3):
+            g = t - a
+            if 0 <= g < len(rows.c):
+                same = (rp.kind[g] == rows.kind[g]) & (rm.kind[g] == rows.kind[g])
+                fd = (rp.c[g] - rm.c[g]) / (2 * eps)
+                np.testing.assert_allclose(rows.J[g, same, a, k], fd[same], rtol=1e-4, atol=1e-5)
+
+
+def test_dynamics_solver_combinations_checked_at_load() -> None:
+    from stages.retarget.stage import RetargetStage
+
+    root = Path(__file__).resolve().parents[1]
+    P = RetargetStage.Params
+    assert RetargetStage.check(P(dynamics="zmp"), root) == []
+    assert RetargetStage.check(P(dynamics="zmp", solver="ipopt"), root) == []
+    bad = RetargetStage.check(P(dynamics="zmp", solver="fatrop"), root)
+    assert [p.param for p in bad] == ["dynamics"] and "banded or ipopt" in bad[0].message
+    bad = RetargetStage.check(P(dynamics="centroidal"), root)
+    assert [p.param for p in bad] == ["dynamics"] and "not implemented" in bad[0].message
+
+
+def test_banded_merit_gradient_with_the_zmp_family(g1, window) -> None:
+    """The banded solver's assembled gradient with the ZMP family (inequalities active and
+    not, flight equalities, two held frames) vs central differences of its merit; the band
+    of half-width 3 nx - 1 is symmetric positive definite."""
+    import stages.retarget.solver.banded as B
+    from stages.retarget.compiled import compiled_frame_model
+    from stages.retarget.solver.problem import Window
+
+    bm, X, P0 = window
+    fm = compiled_frame_model(g1)
+    w, nx = X.shape
+    P = np.zeros((w, fm.n_param))
+    P[:, 0] = 1.0
+    P[:, bm.pelvis] = P0[:, bm.pelvis]
+    support = np.ones((w, len(bm.point_foot)), bool)
+    support[4:6] = False  # flight
+    lim = g1.limits
+    lower = np.concatenate([np.full(6, -np.inf), lim.lower_rad])
+    upper = np.concatenate([np.full(6, np.inf), lim.upper_rad])
+    pr = Window(P, np.full(nx, 3.0), lower, upper, np.full(nx - 6, 0.5), fm.ground_lower_m - 1.0,
+                np.zeros((w - 1, 2), bool), 2, 0, support, DynamicsModel("zmp", bm))  # fmt: skip
+    fam = (ZmpFamily(pr.dynamics, rho=10.0),)
+    rng = np.random.default_rng(5)
+    mu = B.Multipliers.zeros(w, nx, fm.n_ground, 0, fam)
+    mu = mu._replace(family=(np.abs(rng.normal(size=mu.family[0].shape)) * 0.1,))
+    o = B.Options(rho_family=1.0)
+    ev = B._evaluate(fm, X, pr, fam)
+    tm = B._terms(X, ev, pr, mu, o, None, fam)
+    act = tuple(p > 0 for p in tm.pi) + ((ev.fam[0].kind == INEQUALITY) & (tm.fmu[0] > 0),)
+    assert act[-1].any() and (~act[-1] & (ev.fam[0].kind == INEQUALITY)).any()
+    band = B._Band(w, nx, B._half_width(nx, fam))
+    G0, _ = B._base_system(ev, tm, pr, o, band)
+    G = B._with_inequalities(G0, band, act, tm, ev, mu, pr, o, None, fam)
+    d = rng.normal(size=(w, nx))
+    d[:2] = 0.0
+    eps = 1e-6
+    phi = [B._terms(Y, B._evaluate(fm, Y, pr, fam), pr, mu, o, None, fam).phi
+           for Y in (X + eps * d, X - eps * d)]  # fmt: skip
+    assert (phi[0] - phi[1]) / (2 * eps) == pytest.approx(float(np.sum(G * d)), rel=1e-5)
+    M = band.dense()
+    np.testing.assert_allclose(M, M.T)
+    assert np.linalg.eigvalsh(M).min() > 0

@@ -604,6 +604,51 @@ def test_warm_start_keeps_velocity_limits_and_the_arm_branch(
     assert err["nlp"] < err["mink"] + 0.01
 
 
+def test_first_frame_keeps_the_best_tracking_ik_branch(
+    motions: dict[str, Motion], robots: dict
+) -> None:
+    """Qinglong on the mirrored 01_01 starts with the right elbow bent 145 deg. From the rest
+    pose alone the first frame's IK settled on the other upper-arm twist branch (+2.6 rad
+    where mink's IK finds -2.0), the right upper arm far off the human's; the multi-start
+    first frame keeps it on the human's, and the whole solve with it."""
+    from stages.motion.transforms import mirror
+    from stages.retarget.compiled import compiled_frame_model
+    from stages.retarget.fidelity import angle_deg
+    from stages.retarget.metrics import robot_keypoints
+    from stages.retarget.solve import DEFAULT_WEIGHTS, make_params, retarget_nlp
+    from stages.retarget.solver.warmstart import WarmStart, first_frame
+
+    robot = robots["qinglong"]
+    m = mirror(_slice(motions["01_01"], 0, 6 * 120))  # 6 s: the mapping is measured on them
+    res = retarget_nlp(m, robot, 30.0)
+    names = list(robot.keypoint_names)
+    s, e = names.index("right_shoulder"), names.index("right_elbow")
+
+    def arm_err(kp: np.ndarray, t: int) -> float:
+        """Right upper arm direction, robot keypoints ``kp`` (K, 3) vs the human at frame t."""
+        r, h = kp[e] - kp[s], res.targets.human_m[t, e] - res.targets.human_m[t, s]
+        return float(angle_deg(r / np.linalg.norm(r), h / np.linalg.norm(h)))
+
+    kp = robot_keypoints(robot, res.qpos)
+    assert max(arm_err(kp[t], t) for t in range(len(kp))) < 10.0
+    fm = compiled_frame_model(robot)
+    P, _ = make_params(robot, res.targets, DEFAULT_WEIGHTS)
+    lim = robot.limits
+    rng = lim.upper_rad - lim.lower_rad
+    lower = np.concatenate([np.full(6, -np.inf), lim.lower_rad + 0.06 * rng])
+    upper = np.concatenate([np.full(6, np.inf), lim.upper_rad - 0.06 * rng])
+    rest = np.clip(robot.rest_pose, lim.lower_rad + 0.1 * rng, lim.upper_rad - 0.1 * rng)
+    x0 = np.concatenate([res.qpos[0, :3], np.zeros(3), rest])  # retarget_nlp's start guess
+    err, twist = {}, {}
+    for starts in (1, WarmStart().starts):
+        x = first_frame(fm, x0, P[:, 0], lower, upper, WarmStart(starts=starts))
+        err[starts] = arm_err(np.asarray(fm.keypoints(x[0], P[:, 0])).T, 0)
+        twist[starts] = x[0, 6 + robot.joint_index("J_arm_r_03")]
+    many = WarmStart().starts
+    assert twist[1] > 1.0 and twist[many] < -1.0, twist  # the two branches
+    assert err[many] < 2.0 < 5.0 < err[1], err
+
+
 def test_compiled_model_cache_is_keyed_by_the_code_fingerprint_and_pruned_by_clean(
     robots: dict, tmp_path: Path
 ) -> None:

@@ -14,12 +14,14 @@ iteration). Rules:
   the start respects the velocity limits as the solution must. Near a singular arm pose
   the unbounded IK step jumps branches in one frame; the box forbids that. Chunks are
   short because the box of the k-th frame is k times wider.
-* Branch first: the clip's first frame is solved from the rest pose by the keypoint
-  positions alone, then with every term. A limb-direction residual pulls a limb toward
-  the human's direction by the shortest rotation, which from the rest pose can fold an
-  arm through its joint limits into a branch the later frames inherit (G1 01_01: left
-  shoulder yaw, elbow and both wrist joints on their limits, upper arm 20 deg off the
-  human's for the whole clip); the positions choose the branch mink's IK would.
+* Branch first: the clip's first frame has no previous frame to follow, and the IK from
+  the rest pose can settle on a branch the later frames then inherit. So it is solved by
+  the keypoint positions alone from the rest pose and from ``starts - 1`` random joint
+  configurations (seeded) at once, the best-tracking start kept, then with every term.
+  From the rest pose alone: on Qinglong 01_01 mirrored (right elbow bent 145 deg at frame
+  0) the upper-arm twist went to +2.6 rad where mink's IK finds -2.0, and the right arm was
+  40-55 deg off the human's for 5 s; with the limb-direction residuals in the first solve
+  an arm could fold through its limits (G1 01_01: upper arm 20 deg off for the whole clip).
 * Off the limits: each chunk starts ``margin`` x the range inside the joint limits and the
   IK keeps every joint ``inset`` x its range inside them (the coupled solve may use the
   whole range). A joint on a limit hides the joints above it from the keypoints (an elbow
@@ -47,6 +49,7 @@ class WarmStart(NamedTuple):
     """Settings of the warm start."""
 
     first_iterations: int = 40  # the clip's first frame, from the rest pose
+    starts: int = 16  # the first frame's IK starts: the rest pose and random configurations
     iterations: int = 6  # every later chunk, from the previous frame
     chunk: int = 2  # frames per batched solve
     margin: float = 0.08  # start of a chunk, fraction of each joint range inside the limits
@@ -69,8 +72,7 @@ def warm_start(
     span = rng * ws.margin
     lower, upper = lower + rng * ws.inset, upper - rng * ws.inset
     if begin == 0:
-        for p0 in (positions_only(P[0:1]), P[0:1]):
-            x_out[0:1] = batched_frame_solve(fm, x_out[0:1], p0, lower, upper, ws.first_iterations)
+        x_out[0:1] = first_frame(fm, x_out[0], P[0], lower, upper, ws)
         begin = 1
     nx = x_out.shape[1]
     step = np.concatenate([np.full(nx - len(pr.vmax), np.inf), pr.vmax])
@@ -86,6 +88,31 @@ def warm_start(
         x_out[a:b] = batched_frame_solve(fm, x_out[a:b], P[a:b], lo, hi, ws.iterations)
         for t in range(a, b):
             np.clip(x_out[t], x_out[t - 1] - step, x_out[t - 1] + step, out=x_out[t])
+
+
+def first_frame(
+    fm: FrameModel,
+    x0: np.ndarray,
+    p: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    ws: WarmStart = DEFAULT_WARM_START,
+) -> np.ndarray:
+    """The clip's first frame (1, nx) from the start guess ``x0`` (nx,) and its parameters ``p``.
+
+    Positions-only IK from ``x0`` and from ``ws.starts - 1`` random joint configurations
+    inside the bounds (seeded), batched; the start that tracks best is then solved with
+    every term.
+    """
+    X = np.repeat(x0[None], ws.starts, axis=0)
+    bounded = np.isfinite(lower) & np.isfinite(upper)
+    rng = np.random.default_rng(0)
+    X[1:, bounded] = rng.uniform(lower[bounded], upper[bounded], (ws.starts - 1, bounded.sum()))
+    P_pos = np.repeat(positions_only(p[None]), ws.starts, axis=0)
+    X = batched_frame_solve(fm, X, P_pos, lower, upper, ws.first_iterations)
+    r = evaluate_full(fm, X, P_pos)[0][:, :, 0]
+    best = int(np.argmin(np.einsum("ti,ti->t", r, r)))
+    return batched_frame_solve(fm, X[best : best + 1], p[None], lower, upper, ws.first_iterations)
 
 
 def batched_frame_solve(

@@ -28,8 +28,9 @@ reference quaternion (a parameter: the mapped human torso orientation) times the
 non-normalised quaternion ``[1, w/2]``, which is smooth for every w and needs no norm
 constraint. Per-frame parameters ``p = [q_ref wxyz (4), targets (3K), target rotations
 (9M), sqrt position weights (K), sqrt rotation weights of the x, y axes (M) and of the up
-axis (M), sqrt rest weight, sqrt base weight, sqrt limb-direction weight]``; weights are parameters so that one compiled function
-serves every weighting. The direction weight is the last parameter (``positions_only``).
+axis (M), sqrt rest weight, sqrt base weight, sqrt limb-direction weight]``; weights are
+parameters so that one compiled function serves every weighting. The direction weight is the
+last parameter (``positions_only``).
 """
 
 from __future__ import annotations

@@ -410,7 +410,9 @@ def _start(robot) -> np.ndarray:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=["qinglong", "unitree_g1"])
-    ap.add_argument("--clips", nargs="+", default=list(CLIPS))
+    ap.add_argument(
+        "--clips", nargs="*", default=list(CLIPS), help="shipped clips (none: only stress)"
+    )
     ap.add_argument("--sections", nargs="+", default=list(SECTIONS), choices=SECTIONS)
     ap.add_argument("--stress-clips", nargs="+", default=None, help="a subset of the stress set")
     ap.add_argument(
@@ -430,7 +432,18 @@ def main() -> None:
     )
     ap.add_argument("--solvers-json", type=Path, default=ROOT / "benchmarks" / "retarget_solvers.json")  # fmt: skip
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "retarget_bench.json")
+    ap.add_argument("--merge-solvers", nargs="+", type=Path, default=None,
+                    help="print the solver table of these JSONs (runs split over processes) "
+                    "and write them as one --solvers-json")  # fmt: skip
     args = ap.parse_args()
+    if args.merge_solvers:
+        parts = [json.loads(p.read_text()) for p in args.merge_solvers]
+        merged = {**parts[0], "solvers": [r for p in parts for r in p["solvers"]],
+                  "merged_from": [p.name for p in args.merge_solvers]}  # fmt: skip
+        print_solver_table(merged["solvers"])
+        args.solvers_json.write_text(json.dumps(merged, indent=1, default=str))
+        print(f"wrote {args.solvers_json}")
+        return
     rows = []
     tic = time.perf_counter()
     shipped = {c: load_clip(c, args.max_seconds) for c in args.clips}

@@ -473,6 +473,8 @@ def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
     assert (phi[0] - phi[1]) / (2 * eps) == pytest.approx(float(np.sum(G * d)), rel=1e-6)
     M = band.dense()
     assert np.linalg.eigvalsh(M).min() > 0
+    # the in-place banded Cholesky on that storage solves the dense system
+    np.testing.assert_allclose(band.factor_solve(G), np.linalg.solve(M, G.ravel()), rtol=1e-8)
 
 
 def test_banded_and_ipopt_solve_the_same_problem(motions: dict[str, Motion], robots: dict) -> None:

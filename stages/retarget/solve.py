@@ -174,16 +174,16 @@ def retarget_nlp(
     the clip in that many processes (``solver.windows``). ``backend``: an already built
     backend for this robot (a benchmark reuses one so that IPOPT's and fatrop's NLPs are
     built once per window length, as within one long clip). ``seconds["cpu"]`` is the CPU time of
-    this process and of the workers it forked: on a loaded machine it measures the
-    per-core cost that wall time does not. ``dynamics``: ``none`` (kinematic) or ``zmp`` (the
-    ZMP in the stance schedule's support polygon shrunk by ``zmp_margin_m``, a ballistic
-    COM in flight: ``solver.zmp_banded``, ``solver.zmp``; ``solver.DYNAMICS_BACKENDS``
-    says which solver takes which mode).
+    this process and of the workers it forked for the solve: on a loaded machine it
+    measures the per-core cost that wall time does not. ``dynamics``: ``none`` (kinematic) or
+    ``zmp`` (the ZMP in the stance schedule's support polygon shrunk by ``zmp_margin_m``, a
+    ballistic COM in flight: ``solver.zmp_banded``, ``solver.zmp``;
+    ``solver.DYNAMICS_BACKENDS`` says which solver takes which mode).
     ``self_collision``: the ``self_collision_m`` family (``solver.selfcollision``: every
     pair of the robot's collision geoms at least ``self_collision_margin_m`` apart; the
     ``banded`` solver only).
     """
-    cpu = _cpu_seconds()
+    cpu = time.process_time()
     w = {**DEFAULT_WEIGHTS, **(weights or {})}
     tic = time.perf_counter()
     targets = map_motion(motion, robot, fps, skeleton, mapping_overrides)
@@ -220,9 +220,10 @@ def retarget_nlp(
     vel = np.minimum(lim.velocity_rad_s, 1e3) * 0.99 / fps
     pr = Problem(fm, np.ascontiguousarray(P.T), x0.T.copy(), s_acc, lower, upper, vel, contact,
                  support, dyn, sc)  # fmt: skip
-    tic = time.perf_counter()
+    tic, cpu_workers = time.perf_counter(), _children_cpu_seconds()
     x, stats = solve(pr, backend, Windowing(window, overlap), workers)
     t_nlp = time.perf_counter() - tic
+    cpu_workers = _children_cpu_seconds() - cpu_workers
     whole = pr.window(0, n_frames, 0)
     max_violation, cost = violations(fm, x, whole), objective(fm, x, whole)
     x = x.T.copy()
@@ -231,16 +232,17 @@ def retarget_nlp(
     clip = np.maximum(0.0, np.maximum(qpos[:, 7:] - lim.upper_rad, lim.lower_rad - qpos[:, 7:]))
     qpos[:, 7:] = np.clip(qpos[:, 7:], lim.lower_rad, lim.upper_rad)
     seconds = {"map": t_map, "nlp": t_nlp, "total": t_map + t_nlp,
-               "cpu": _cpu_seconds() - cpu}  # fmt: skip
+               "cpu": time.process_time() - cpu + cpu_workers}  # fmt: skip
     return Result(qpos, targets, contact, stats, seconds, max_violation, Repair(lift, clip), cost)
 
 
-def _cpu_seconds() -> float:
-    """CPU time of this process and of its finished (joined) child processes, s."""
+def _children_cpu_seconds() -> float:
+    """CPU time of this process's finished (joined) children, s: the forked workers when
+    taken around the solve (and not the compiler of a first run)."""
     import resource
 
     ch = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return time.process_time() + ch.ru_utime + ch.ru_stime
+    return ch.ru_utime + ch.ru_stime
 
 
 def lift_to_ground(fm: Any, x: np.ndarray, P: np.ndarray, margin_m: float = 1e-4) -> np.ndarray:

@@ -438,7 +438,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.merge_solvers:
         parts = [json.loads(p.read_text()) for p in args.merge_solvers]
-        merged = {**parts[0], "solvers": [r for p in parts for r in p["solvers"]],
+        rows = {(r["clip"], r["robot"], r["solver"]): r for p in reversed(parts) for r in p["solvers"]}
+        merged = {**parts[0], "solvers": list(reversed(rows.values())),
                   "merged_from": [p.name for p in args.merge_solvers]}  # fmt: skip
         print_solver_table(merged["solvers"])
         args.solvers_json.write_text(json.dumps(merged, indent=1, default=str))
@@ -487,6 +488,7 @@ def main() -> None:
             for robot in args.robots:
                 r = solver_rows(robot, clip, cut, args.solver_budget)
                 compare += r
+                _write_solvers(args, compare)  # after every clip: a stopped run keeps its rows
                 print(f"solvers {clip:22s} {robot:11s} " + "  ".join(
                     f"{x['solver']}: {TIME_LIMIT}" if x["result"] == TIME_LIMIT else
                     f"{x['solver']}: {x['fps_solve']:.1f} fps obj {x['objective']:.5g} "
@@ -524,9 +526,13 @@ def main() -> None:
                                          "max_seconds": args.max_seconds}, indent=1, default=str))  # fmt: skip
         print(f"\nwrote {args.json}")
     if compare:
-        args.solvers_json.write_text(json.dumps({"solvers": compare, "compare_seconds": args.compare_seconds,
-                                                 "budget_cpu_s": args.solver_budget}, indent=1, default=str))  # fmt: skip
+        _write_solvers(args, compare)
         print(f"wrote {args.solvers_json}")
+
+
+def _write_solvers(args: argparse.Namespace, rows: list[dict]) -> None:
+    args.solvers_json.write_text(json.dumps({"solvers": rows, "compare_seconds": args.compare_seconds,
+                                             "budget_cpu_s": args.solver_budget}, indent=1, default=str))  # fmt: skip
 
 
 def _cut(m, seconds: float):  # noqa: ANN001, ANN202

@@ -54,8 +54,10 @@ def closure(roots: list[Requirement]) -> dict[str, str]:
 
 def main() -> int:
     pins = closure(project_requirements())
-    print("# Tested versions of motionforge[dev] and its dependencies (Python "
-          f"{sys.version_info.major}.{sys.version_info.minor}, Linux x86_64).")
+    print(
+        "# Tested versions of motionforge[dev] and its dependencies (Python "
+        f"{sys.version_info.major}.{sys.version_info.minor}, Linux x86_64)."
+    )
     print('# Install with: python -m pip install -c constraints.txt -e ".[dev]"')
     print("# Regenerate: python .ci/freeze_constraints.py > constraints.txt (README, Set up).")
     for name in sorted(pins):

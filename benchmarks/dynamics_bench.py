@@ -32,6 +32,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from shipped_clips import CLIPS, REPO, ROBOTS, validate_free  # noqa: E402
+
 #: official CSV rows on our 30 fps grid: BVH frame 0 (T-pose) is dropped by our ingest, so
 #: our frame j is CSV row 4 j + 2; rows 0..20 are the home pose and the IK's transient
 OFFICIAL_ROWS = slice(22, None, 4)
@@ -46,7 +47,9 @@ def retarget_all(clips: list[str], robots: list[str], work: Path) -> None:
     lines.append("stages:\n")
     for c in clips:
         key = c.replace("-", "_")
-        lines.append(f"  i_{key}: {{uses: ingest, input: d_{key}, params: {json.dumps(CLIPS[c][1])}}}\n")
+        lines.append(
+            f"  i_{key}: {{uses: ingest, input: d_{key}, params: {json.dumps(CLIPS[c][1])}}}\n"
+        )
     inputs = "[" + ", ".join(f"i_{c.replace('-', '_')}" for c in clips) + "]"
     for r in robots:
         lines.append(

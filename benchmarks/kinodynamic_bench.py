@@ -124,8 +124,13 @@ def warm_up(robot_name: str) -> None:
 
 
 def write(a: argparse.Namespace, rows: list[dict]) -> None:
-    args = {"clips": a.clips, "robots": a.robots, "modes": a.modes, "start_s": a.start_s,
-            "seconds": a.seconds}
+    args = {
+        "clips": a.clips,
+        "robots": a.robots,
+        "modes": a.modes,
+        "start_s": a.start_s,
+        "seconds": a.seconds,
+    }
     a.json.write_text(json.dumps({"args": args, "rows": rows}, indent=1) + "\n")
 
 
@@ -157,7 +162,6 @@ def main() -> None:
                           f" pm-err {x['point_mass_zmp_err_mean_m']:.4f}/{x['point_mass_zmp_err_max_m']:.4f}"
                           f" wbc {'PASS' if x['wbc_passed'] else 'fail'} {x['wbc_survived_s']:5.2f}s"
                           f" {x['fps_solved_cpu']:6.1f} fr/cpu-s", flush=True)  # fmt: skip
-
 
 
 if __name__ == "__main__":

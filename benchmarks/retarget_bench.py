@@ -438,7 +438,9 @@ def main() -> None:
     args = ap.parse_args()
     if args.merge_solvers:
         parts = [json.loads(p.read_text()) for p in args.merge_solvers]
-        rows = {(r["clip"], r["robot"], r["solver"]): r for p in reversed(parts) for r in p["solvers"]}
+        rows = {
+            (r["clip"], r["robot"], r["solver"]): r for p in reversed(parts) for r in p["solvers"]
+        }
         merged = {**parts[0], "solvers": list(reversed(rows.values())),
                   "merged_from": [p.name for p in args.merge_solvers]}  # fmt: skip
         print_solver_table(merged["solvers"])

@@ -104,8 +104,13 @@ def main() -> int:
     ap.add_argument("--max-seconds", type=float, default=None)
     ap.add_argument("--no-validate", dest="validate", action="store_false")
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "selfcollision_bench.json")
-    ap.add_argument("--merge", nargs="+", type=Path, default=None,
-                    help="no runs: the table of these JSON files (e.g. one per robot, run at once)")
+    ap.add_argument(
+        "--merge",
+        nargs="+",
+        type=Path,
+        default=None,
+        help="no runs: the table of these JSON files (e.g. one per robot, run at once)",
+    )
     args = ap.parse_args()
     rows: list[dict] = []
     if args.merge:
@@ -121,7 +126,9 @@ def main() -> int:
     print("\n" + table(rows))
     on = [r for r in rows if r["self_collision"]]
     ratios = sorted(r["fps_ratio_to_off"] for r in on)
-    print(f"self_collision_frames_pct == 0: {sum(r['self_collision_frames_pct'] == 0 for r in on)} of {len(on)}")
+    print(
+        f"self_collision_frames_pct == 0: {sum(r['self_collision_frames_pct'] == 0 for r in on)} of {len(on)}"
+    )
     checked = [r for r in on if r["validate_self_collision_pct"] is not None]
     if checked:
         print(f"validate self_collision_pct < 5: "

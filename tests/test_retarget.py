@@ -194,6 +194,35 @@ def test_frame_model_matches_pinocchio_and_fd(robots: dict, rname: str) -> None:
     )
 
 
+def test_a_library_written_by_older_code_is_rebuilt(robots: dict, tmp_path, monkeypatch) -> None:
+    """A cached library whose sizes do not match the current code's frame model (a process
+    that ran older code wrote it under the new key) is compiled again, not loaded."""
+    import shutil
+
+    from stages.retarget import compiled
+
+    robot = robots["unitree_g1"]
+    real = compiled.library_path(robot)
+    compiled.compiled_frame_model(robot)  # compiles into the user cache when missing
+    monkeypatch.setenv("MOTIONFORGE_CACHE", str(tmp_path))
+    monkeypatch.setattr(compiled, "_CACHE", {})
+    stale = compiled.library_path(robot)
+    stale.parent.mkdir(parents=True)
+    shutil.copy(real, stale)
+    meta = json.loads(real.with_suffix(".json").read_text())
+    stale.with_suffix(".json").write_text(json.dumps({**meta, "n_param": meta["n_param"] - 5}))
+    rebuilt = []
+
+    def compile_again(fm: object, lib: Path) -> None:  # gcc's output is the real library
+        rebuilt.append(lib)
+        shutil.copy(real.with_suffix(".json"), lib.with_suffix(".json"))
+
+    monkeypatch.setattr(compiled, "_compile", compile_again)
+    fm = compiled.compiled_frame_model(robot)
+    assert rebuilt == [stale]
+    assert (fm.nx, fm.n_param) == (meta["nx"], meta["n_param"])
+
+
 def test_direction_residual_is_the_limb_angle(robots: dict) -> None:
     """The limb-direction rows: 0 when the targets are the robot's own keypoints (Pinocchio
     FK), and 2 sqrt(w) sin(theta / 2) when one target segment is turned by theta."""

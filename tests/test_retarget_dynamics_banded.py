@@ -15,8 +15,8 @@ import pytest
 
 from stages.retarget.solver.body import body_model, needed_wrench
 from stages.retarget.solver.families import ABSENT, EQUALITY, INEQUALITY
-from stages.retarget.solver.zmp_banded import DynamicsModel, ZmpFamily, hull_edges
 from stages.retarget.solver.zmp import frame_variables, point_mass_zmp
+from stages.retarget.solver.zmp_banded import DynamicsModel, ZmpFamily, hull_edges
 from stages.robot import load_robot
 from stages.validate.placement import standing_trajectory
 
@@ -108,6 +108,21 @@ def test_dynamics_solver_combinations_checked_at_load() -> None:
     assert [p.param for p in bad] == ["dynamics"] and "banded or ipopt" in bad[0].message
     bad = RetargetStage.check(P(dynamics="centroidal"), root)
     assert [p.param for p in bad] == ["dynamics"] and "not implemented" in bad[0].message
+
+
+def test_runner_clean_keeps_the_body_model_library_a_zmp_retarget_uses(window) -> None:
+    """``own_cache_files`` names the compiled body model (written when ``window`` built it)
+    only when the NLP has dynamics."""
+    from stages.retarget.compiled import cache_dir
+    from stages.retarget.stage import RetargetStage
+
+    root = Path(__file__).resolve().parents[1]
+    P = RetargetStage.Params
+    kinematic = RetargetStage.own_cache_files(P(robot="unitree_g1"), root)
+    zmp = RetargetStage.own_cache_files(P(robot="unitree_g1", dynamics="zmp"), root)
+    body = zmp - kinematic
+    assert len(body) == 2 and all(name.startswith("body_kin-unitree_g1-") for name in body)
+    assert all((cache_dir() / name).exists() for name in body)
 
 
 def test_banded_merit_gradient_with_the_zmp_family(g1, window) -> None:

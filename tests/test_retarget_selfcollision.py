@@ -13,13 +13,13 @@ import pytest
 from runner.stage import Inputs
 from stages.ingest.stage import IngestStage
 from stages.motion import Motion, load_motion, quat
-from stages.robot import load_robot
-from stages.robot.collision import scan_contacts
 from stages.retarget.solver.selfcollision import (
     DETECT_BUFFER_M,
     base_quaternion,
     self_collision_model,
 )
+from stages.robot import load_robot
+from stages.robot.collision import scan_contacts
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -62,7 +62,9 @@ def test_two_spheres_distance_and_jacobian() -> None:
     row = int(np.flatnonzero(lin.pair == k)[0])
     d = sc.data
     ga, gb = sc.pairs[k]
-    analytic = np.linalg.norm(d.geom_xpos[ga] - d.geom_xpos[gb]) - m.geom_size[ga, 0] - m.geom_size[gb, 0]
+    analytic = (
+        np.linalg.norm(d.geom_xpos[ga] - d.geom_xpos[gb]) - m.geom_size[ga, 0] - m.geom_size[gb, 0]
+    )
     assert 0.0 < analytic < 0.2  # near, not touching
     assert lin.c0[row] == pytest.approx(analytic - sc.clearance[k], abs=1e-9)
     h = 1e-6

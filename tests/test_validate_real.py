@@ -139,7 +139,9 @@ def test_real_clip_ingest_retarget_validate_both_robots(tmp_path):
         standing = validate_in_process(standing_trajectory(robot, length_s), tmp_path / name)
         assert standing["fell"] is False
         assert standing["assist_force_mean_n"] < a["assist_force_mean_n"] < 1.2 * weight_n
-        assert a["realtime_factor"] > 0.0  # a wall-clock figure: measured by validate_bench, not gated here
+        assert (
+            a["realtime_factor"] > 0.0
+        )  # a wall-clock figure: measured by validate_bench, not gated here
 
         f = metrics(tmp_path, f"f{short}", "131_01")
         assert f["mode"] == "free" and f["assist_force_mean_n"] is None

@@ -54,7 +54,9 @@ def test_standing_in_the_rest_pose_does_not_fall_for_5_s(robot, tmp_path):
     assert m["keypoint_err_root_rel_m"] < 0.03
     assert m["foot_contact_pct"]["left"] > 95 and m["foot_contact_pct"]["right"] > 95
     assert m["ground_penetration_max_m"] < 0.01
-    assert m["realtime_factor"] > 0.0  # a wall-clock figure: measured by validate_bench, not gated here
+    assert (
+        m["realtime_factor"] > 0.0
+    )  # a wall-clock figure: measured by validate_bench, not gated here
 
 
 def test_base_one_metre_in_the_air_falls_free_and_needs_its_weight_assisted(robot, tmp_path):

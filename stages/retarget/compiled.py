@@ -34,7 +34,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from stages.retarget.frame_model import FULL_OUTPUTS, FrameModel, frame_model
+from stages.retarget.frame_model import FULL_OUTPUTS, FrameModel, frame_model, param_layout
 
 FUNCTIONS: tuple[str, ...] = (
     "residual", "gn", "grad", "ground", "feet_xy", "q_full", "keypoints", "full",
@@ -76,6 +76,11 @@ def code_fingerprint() -> str:
     stages_root = Path(__file__).resolve().parents[1]
     files = CodeFingerprinter().fingerprint(Path(__file__), __name__, [stages_root])
     return hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()
+
+
+# Taken when this module is imported: a long-running process that outlives an edit of the
+# sources must not write its (older) model under the newer code's key.
+code_fingerprint()
 
 
 def model_key(robot: Any) -> str:
@@ -201,6 +206,11 @@ def _load(lib: Path) -> FrameModel:
 _CACHE: dict[str, FrameModel] = {}
 
 
+def _sizes(robot: Any) -> tuple[int, int]:
+    """``(nx, n_param)`` the current code's frame model of ``robot`` has (nothing built)."""
+    return 6 + robot.n_joints, param_layout(len(robot.keypoint_names))["all"].stop
+
+
 def compiled_frame_model(robot: Any) -> FrameModel:
     """The robot's frame model with its functions loaded from the compiled library."""
     lib = library_path(robot)
@@ -213,8 +223,18 @@ def compiled_frame_model(robot: Any) -> FrameModel:
         except (OSError, subprocess.CalledProcessError):
             fm = _CACHE[lib.name] = frame_model(robot)
             return fm
-    fm = _CACHE[lib.name] = _load(lib)
+    fm = _load(lib)
+    if (fm.nx, fm.n_param) != _sizes(robot):  # written by a process running older code
+        _compile(frame_model(robot), lib)
+        fm = _load(lib)
+    _CACHE[lib.name] = fm
     return fm
+
+
+def loop_library_path(name: str, key: str) -> Path:
+    """Where :func:`compiled_loop` keeps the library of ``name`` and ``key`` (and, with the
+    suffix ``.json``, its sidecar)."""
+    return cache_dir() / f"{name}-{key}.so"
 
 
 def compiled_loop(build: Any, name: str, key: str) -> FullLoop | None:
@@ -222,7 +242,7 @@ def compiled_loop(build: Any, name: str, key: str) -> FullLoop | None:
     compiled to C with its loop over frames, cached as ``<cache_dir>/<name>-<key>.so``
     (``key`` must change with everything the function depends on): a ``FullLoop`` of it,
     or None without a C compiler."""
-    lib = cache_dir() / f"{name}-{key}.so"
+    lib = loop_library_path(name, key)
     meta = lib.with_suffix(".json")
     if not (lib.exists() and meta.exists()):
         f = build()

@@ -193,8 +193,8 @@ def retarget_nlp(
     if dynamics != "none":
         from stages.retarget.contacts import stance_schedule
         from stages.retarget.solver.body import body_model
-        from stages.retarget.solver.zmp_banded import DynamicsModel
         from stages.retarget.solver.zmp import support_schedule
+        from stages.retarget.solver.zmp_banded import DynamicsModel
 
         if dynamics not in DYNAMICS_BACKENDS:
             raise ValueError(unsupported(dynamics, solver))

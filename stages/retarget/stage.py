@@ -98,23 +98,28 @@ class RetargetStage(Stage):
 
     @classmethod
     def own_cache_files(cls, params: RetargetParams, root: Path) -> set[str]:
-        """The robot's compiled per-frame library and its sidecar (``compiled.py``)."""
+        """The robot's compiled per-frame library and its sidecar (``compiled.py``), and the
+        body model's when the NLP has dynamics (``solver/body.py``)."""
         from stages.retarget.compiled import library_path
+        from stages.retarget.solver.body import library_files
         from stages.robot import load_robot
 
-        lib = library_path(load_robot(params.robot, root))
-        return {lib.name, lib.with_suffix(".json").name}
+        robot = load_robot(params.robot, root)
+        lib = library_path(robot)
+        files = {lib.name, lib.with_suffix(".json").name}
+        if params.dynamics != "none":
+            files |= library_files(robot, params.zmp_margin_m)
+        return files
 
     def run(self, inputs: Inputs, params: RetargetParams, out_dir: Path) -> None:
         from runner.errors import StageError
         from stages.motion.skeleton import SkeletonError
-        from stages.retarget.mapping import MappingParamError
         from stages.retarget.contacts import stance_schedule
+        from stages.retarget.mapping import MappingParamError
         from stages.retarget.metrics import dynamics_summary, trajectory_metrics
         from stages.retarget.solve import DEFAULT_WEIGHTS, retarget_nlp
-        from stages.retarget.write import check_layout, write_item
-
         from stages.retarget.solver.selfcollision import SELF_COLLISION_BACKENDS
+        from stages.retarget.write import check_layout, write_item
 
         if params.self_collision and params.solver not in SELF_COLLISION_BACKENDS:
             raise StageError(

@@ -58,7 +58,6 @@ def make_backend(
         raise ValueError(why)
     if name == "banded":
         from stages.retarget.solver.banded import Banded
-
         from stages.retarget.solver.zmp_banded import ZmpFamily
 
         return Banded(fm, families=() if dynamics is None else (ZmpFamily(dynamics),))

@@ -283,8 +283,13 @@ def _family_terms(
 
 
 def _terms(
-    X: np.ndarray, ev: _Eval, pr: Window, mu: Multipliers, o: Options,
-    lin: Linearisation | None = None, families: tuple[BandedFamily, ...] = (),
+    X: np.ndarray,
+    ev: _Eval,
+    pr: Window,
+    mu: Multipliers,
+    o: Options,
+    lin: Linearisation | None = None,
+    families: tuple[BandedFamily, ...] = (),
 ) -> _Terms:
     """Merit value, constraint values, multiplier estimates and violations at X (``lin``:
     the self-collision rows, none when the family is off; ``families``: the extra ones)."""
@@ -423,7 +428,9 @@ def _with_inequalities(
         fr, start, count = np.unique(t, return_index=True, return_counts=True)
         G[fr] -= np.add.reduceat(q_self[:, None] * J, start, axis=0)
         per_frame = np.zeros((len(fr), count.max(), nx))  # each frame's rows, zero-padded
-        per_frame[np.repeat(np.arange(len(fr)), count), np.arange(len(t)) - np.repeat(start, count)] = J
+        per_frame[
+            np.repeat(np.arange(len(fr)), count), np.arange(len(t)) - np.repeat(start, count)
+        ] = J
         JtJ = per_frame.transpose(0, 2, 1) @ per_frame
         band.diag_blocks[fr] += JtJ * (o.rho_self * _lower_mask(nx))
     # Velocity limits (joints): c = vmax -+ (x[t+1] - x[t]).
@@ -480,7 +487,9 @@ def _predicted_family(rows: Rows, dx: np.ndarray) -> np.ndarray:
     n_groups, _, span, _ = rows.J.shape
     if not n_groups:
         return rows.c
-    return rows.c + sum(rows.J[:, :, a] @ dx[a : a + n_groups, :, None] for a in range(span))[..., 0]
+    return (
+        rows.c + sum(rows.J[:, :, a] @ dx[a : a + n_groups, :, None] for a in range(span))[..., 0]
+    )
 
 
 def _predicted(tm: _Terms, ev: _Eval, dx: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -23,8 +23,8 @@ products over the window (no per-frame Python).
 from __future__ import annotations
 
 import hashlib
-from pathlib import Path
 from functools import lru_cache
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import casadi as ca
@@ -95,18 +95,36 @@ def link_and_sole_expressions(robot: Any, margin_m: float) -> tuple[Any, Any, An
     return x, p, ca.substitute(links, ck.q, q), ca.substitute(ca.horzcat(*pts), ck.q, q)
 
 
+_LIBRARY = "body_kin"  # the compiled function's name and the library's prefix
+
+
 def _build_kin(robot: Any, margin_m: float) -> ca.Function:
     x, p, links, soles = link_and_sole_expressions(robot, margin_m)
     jl = ca.densify(ca.jacobian(ca.vec(links), x))
     js = ca.densify(ca.jacobian(ca.vec(soles), x))
-    return ca.Function("body_kin", [x, p], [links, jl, soles, js], {"cse": True})
+    return ca.Function(_LIBRARY, [x, p], [links, jl, soles, js], {"cse": True})
+
+
+_SOURCE = Path(__file__).read_bytes()  # the code this process runs (read at import)
 
 
 def _key(robot: Any, margin_m: float) -> str:
     from stages.retarget.compiled import model_key
 
-    src = Path(__file__).read_bytes()  # the key changes with this module
-    return hashlib.sha256(model_key(robot).encode() + src + repr(margin_m).encode()).hexdigest()[:16]
+    h = hashlib.sha256(model_key(robot).encode() + _SOURCE + repr(margin_m).encode())
+    return h.hexdigest()[:16]  # changes with this module
+
+
+def _library_key(robot: Any, margin_m: float) -> str:
+    return f"{robot.name}-{_key(robot, margin_m)}"
+
+
+def library_files(robot: Any, margin_m: float) -> set[str]:
+    """Names of the compiled body-model files in the retarget cache (kept by ``runner clean``)."""
+    from stages.retarget.compiled import loop_library_path
+
+    lib = loop_library_path(_LIBRARY, _library_key(robot, margin_m))
+    return {lib.name, lib.with_suffix(".json").name}
 
 
 @lru_cache(maxsize=8)
@@ -115,7 +133,7 @@ def _cached(robot: Any, fps: float, margin_m: float) -> BodyModel:
     from stages.retarget.frame_model import param_layout
 
     build = lambda: _build_kin(robot, margin_m)  # noqa: E731
-    kin = compiled_loop(build, "body_kin", f"{robot.name}-{_key(robot, margin_m)}") or _Mapped(build())
+    kin = compiled_loop(build, _LIBRARY, _library_key(robot, margin_m)) or _Mapped(build())
     masses = np.array([robot.pin_model.inertias[j].mass for j in mass_links(robot)])
     k = list(robot.keypoint_names).index("pelvis")
     pos = param_layout(len(robot.keypoint_names))["pos"]
@@ -155,8 +173,10 @@ class _Mapped:
     def __call__(self, X: np.ndarray, P: np.ndarray) -> list[np.ndarray]:
         w = len(X)
         out = self.f.map(w)(X.T, P.T)
-        return [np.asarray(o).reshape(r, w, c, order="F").transpose(1, 0, 2)
-                for o, (r, c) in zip(out, (self.f.size_out(i) for i in range(self.f.n_out())))]
+        return [
+            np.asarray(o).reshape(r, w, c, order="F").transpose(1, 0, 2)
+            for o, (r, c) in zip(out, (self.f.size_out(i) for i in range(self.f.n_out())))
+        ]
 
 
 class Wrench(NamedTuple):

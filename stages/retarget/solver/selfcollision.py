@@ -148,7 +148,9 @@ class SelfCollisionModel:
         self.lever = self._levers(kin)
         every = np.arange(self.n_pairs)
         # (1 m: or farther)
-        self.rest_distance = self._narrow(kin, np.zeros(self.n_pairs, int), every, np.ones(self.n_pairs))[0]
+        self.rest_distance = self._narrow(
+            kin, np.zeros(self.n_pairs, int), every, np.ones(self.n_pairs)
+        )[0]
         self.clearance = np.minimum(self.margin_m, 0.5 * np.maximum(self.rest_distance, 0.0))
         self.detect = self.clearance + DETECT_BUFFER_M
 
@@ -178,7 +180,9 @@ class SelfCollisionModel:
             out += only * (arm + self.radius[g][:, None])
         return out
 
-    def _kinematics(self, X: np.ndarray, P: np.ndarray, frames: np.ndarray | None = None) -> _Kinematics:
+    def _kinematics(
+        self, X: np.ndarray, P: np.ndarray, frames: np.ndarray | None = None
+    ) -> _Kinematics:
         """One ``mj_kinematics`` per frame in ``frames`` (default all) of X (W, nx) with
         parameters P (W, n_param)."""
         import mujoco
@@ -267,7 +271,9 @@ class SelfCollisionModel:
                              local(Rb, pb_w - kin.body_pos[t, bb]), local(Ra, n),
                              X[frame, 6:].copy(), c, X, slack)  # fmt: skip
 
-    def linearise(self, X: np.ndarray, P: np.ndarray, mu: np.ndarray | None = None) -> Linearisation:
+    def linearise(
+        self, X: np.ndarray, P: np.ndarray, mu: np.ndarray | None = None
+    ) -> Linearisation:
         """Rows of the near pairs of every frame of X (W, nx) with per-frame parameters
         P (W, n_param); ``mu`` (W, n_pairs) forces the pairs with a multiplier in."""
         kin = self._kinematics(X, P)
@@ -335,7 +341,9 @@ class SelfCollisionModel:
         frames, at = np.unique(lin.frame, return_inverse=True)
         return self._tracked(lin, X.copy(), self._kinematics(X, P, frames), at)
 
-    def _tracked(self, lin: Linearisation, X: np.ndarray, kin: _Kinematics, t: np.ndarray) -> Linearisation:
+    def _tracked(
+        self, lin: Linearisation, X: np.ndarray, kin: _Kinematics, t: np.ndarray
+    ) -> Linearisation:
         """``track`` with the kinematics at hand (row r in kin frame t[r])."""
         ba, bb = self.body[lin.pair, 0], self.body[lin.pair, 1]
         world = lambda b, v: np.einsum("rij,rj->ri", kin.body_mat[t, b], v)  # noqa: E731
@@ -427,7 +435,10 @@ def candidate_pairs(m: Any) -> np.ndarray:
             ba, bb = int(m.geom_bodyid[a]), int(m.geom_bodyid[b])
             if ba == bb or m.body_parentid[ba] == bb or m.body_parentid[bb] == ba:
                 continue
-            if not (m.geom_contype[a] & m.geom_conaffinity[b] or m.geom_contype[b] & m.geom_conaffinity[a]):
+            if not (
+                m.geom_contype[a] & m.geom_conaffinity[b]
+                or m.geom_contype[b] & m.geom_conaffinity[a]
+            ):
                 continue
             if (min(ba, bb) << 16) + max(ba, bb) in excluded:
                 continue

@@ -124,9 +124,7 @@ def _selection(w: int, nx: int, n_p: int) -> ca.DM:
         cols += range((t - 1) * nx, (t + 2) * nx)
         rows += range(base + 3 * nx, base + nv)
         cols += range(w * nx + t * n_p, w * nx + (t + 1) * n_p)
-    m = sp.csc_matrix(
-        (np.ones(len(rows)), (rows, cols)), shape=((w - 2) * nv, w * nx + w * n_p)
-    )
+    m = sp.csc_matrix((np.ones(len(rows)), (rows, cols)), shape=((w - 2) * nv, w * nx + w * n_p))
     return ca.DM(ca.Sparsity(m.shape[0], m.shape[1], m.indptr, m.indices), m.data)
 
 
@@ -196,7 +194,6 @@ def frame_variables(robot: Any, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarra
     P[:, param_layout(len(robot.keypoint_names))["q_ref"]] = qpos[:, 3:7]
     X = np.concatenate([qpos[:, :3], np.zeros((len(qpos), 3)), qpos[:, 7:]], axis=1)
     return X, P
-
 
 
 def point_mass_zmp(bm: BodyModel, X: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, ...]:

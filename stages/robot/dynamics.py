@@ -234,7 +234,9 @@ def contact_forces_qp(
     has box constraints only (proxsuite's general inequality form reported spurious
     primal infeasibility on ~1 % of real frames; this form solves every one). Units: body
     weights and the lever (a well-scaled problem)."""
-    import proxsuite
+    from stages.robot.qp_solver import load_proxsuite
+
+    proxsuite = load_proxsuite()  # the bit-reproducible build
 
     p = len(points_rel_m)
     if p == 0:

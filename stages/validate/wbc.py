@@ -298,8 +298,10 @@ class WbcController:
     ) -> None:  # fmt: skip
         import mujoco
         import pinocchio as pin
-        import proxsuite
 
+        from stages.robot.qp_solver import load_proxsuite
+
+        proxsuite = load_proxsuite()  # the bit-reproducible build
         self.pin, self.quat2mat = pin, mujoco.mju_quat2Mat
         self.LWA, self.LOCAL = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, pin.ReferenceFrame.LOCAL
         self.fr, self.tg = frames, targets
@@ -610,6 +612,8 @@ class WbcController:
 
 def wbc_metrics(ctrl: WbcController, n_steps: int) -> dict:
     """Task errors and solver outcome over the simulated steps (docs/validation.md)."""
+    from stages.robot.qp_solver import qp_build
+
     lg = ctrl.log
     sl = slice(0, n_steps)
 
@@ -634,6 +638,7 @@ def wbc_metrics(ctrl: WbcController, n_steps: int) -> dict:
         "wbc_stance_planned_not_touching_pct": 100.0 * float(late.mean()) if n_steps else 0.0,
         "wbc_qp_failed_steps": int(np.sum(~lg.qp_ok[sl])),
         "wbc_step_us_mean": 1e6 * float(lg.solve_s[sl].mean()) if n_steps else None,
+        "wbc_qp_build": qp_build(),
         "wbc_bandwidth_hz": dict(BANDWIDTH_HZ),
         "wbc_weights": dict(WEIGHTS),
     }

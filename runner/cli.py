@@ -225,10 +225,9 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def _write_json(path: Path, data: dict, indent: int | None = 2) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=indent))
-    os.replace(tmp, path)
+    from runner.report import write_atomic
+
+    write_atomic(path, json.dumps(data, indent=indent))
 
 
 def _print_summary(outcomes, seconds: float, args: argparse.Namespace) -> None:

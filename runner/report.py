@@ -222,7 +222,7 @@ def write_bundle(report_dir: Path, outputs_dir: Path, zip_path: Path) -> tuple[i
             if target.is_file():
                 files.setdefault(target.resolve(), target)
     outputs = outputs_dir.resolve()
-    tmp = zip_path.with_name(f".{zip_path.name}.tmp")
+    tmp = zip_path.with_name(f".{zip_path.name}.{os.getpid()}.tmp")
     total = 0
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         for real, shown in sorted(files.items(), key=lambda kv: str(kv[1])):
@@ -239,9 +239,10 @@ def write_bundle(report_dir: Path, outputs_dir: Path, zip_path: Path) -> tuple[i
 
 
 def write_atomic(path: Path, text: str) -> None:
-    """Write a text file through a temp file and a rename: a reader never sees half of it."""
+    """Write a text file through a temp file and a rename: a reader never sees half of it,
+    and two runs writing the same file at once each rename their own temp file."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(text, encoding="utf-8")
     os.replace(tmp, path)
 

@@ -24,6 +24,20 @@ def run(traj, tmp_path, **params):
     return json.loads((out / "metrics.json").read_text())
 
 
+def keys_without_unit(metrics: dict, prefix: str = "") -> list[str]:
+    """Numeric metric keys the report's unit table does not know (shown with "?")."""
+    from stages.report.fmt import unit_of
+
+    out = []
+    for key, v in metrics.items():
+        name = f"{prefix}.{key}" if prefix else key
+        if isinstance(v, dict):
+            out += keys_without_unit(v, name)
+        elif isinstance(v, int | float) and not isinstance(v, bool) and unit_of(name) is None:
+            out.append(name)
+    return out
+
+
 @pytest.mark.parametrize("name", ["unitree_g1", "qinglong"])
 def test_wbc_stands_still_and_passes(name, tmp_path):
     robot = load_robot(name)
@@ -36,6 +50,7 @@ def test_wbc_stands_still_and_passes(name, tmp_path):
     assert m["wbc_base_orientation_err_max_rad"] < 0.02
     assert m["keypoint_err_root_rel_m"] < 0.005
     assert m["torque_ratio_max"] < 1.0
+    assert keys_without_unit(m) == []
 
 
 def test_wbc_holds_a_shifted_weight(tmp_path):

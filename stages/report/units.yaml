@@ -77,6 +77,9 @@ keys:
   n_transitions: count
   used_columns: count
   cost: (graph cost)
+  wbc_qp_failed_steps: steps
+  wbc_step_us_mean: µs
+  wbc_weights: (task weight)
 suffixes:
   _m: m
   _mm: mm

@@ -229,7 +229,7 @@ def whole_body_controller(robot, traj, sm, ref, params: ValidateParams, path: Pa
         )
     except ValueError as exc:  # a stance schedule naming feet the robot lacks
         raise StageError(str(exc)) from None
-    frames = controller_model(robot, sm.model)
+    frames = controller_model(robot, sm.model, sm.torque_limit_nm)
     targets = reference_targets(robot, frames, ref, contacts.foot, traj.fps)
     return WbcController(robot, frames, targets, sm, params.mu)
 

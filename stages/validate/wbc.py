@@ -25,10 +25,15 @@ velocity, and per-foot contact switches. The reference's stance schedule (the tr
 ``contacts`` or, without one, the soles' heights and speeds: ``stages.robot.dynamics``)
 says which feet should be in stance; a foot is a stance foot when it should be *and* its
 switch reports contact. A foot that should be down but is not yet aims 2 cm below its
-reference, so it lands. World-frame targets (COM, feet, hands) move with the stance feet:
-they are shifted by the low-passed horizontal offset between the stance feet and their
-reference positions, so a robot that stepped a little off its reference keeps balancing
-about where its feet are.
+reference, so it lands. World-frame targets (feet, hands, the DCM plan) move with the
+stance feet: they are shifted by the low-passed horizontal offset between the stance feet
+and their reference positions, so a robot that stepped a little off its reference keeps
+balancing about where its feet are.
+
+Balance (``balance.py``): the COM task's horizontal acceleration is the linear inverted
+pendulum's about a commanded ZMP, the one that drives the measured DCM to a feasible DCM
+plan of the reference, clamped into the stance feet's soles where the ankle torques can
+hold the body weight; its height tracks the reference COM's.
 """
 
 from __future__ import annotations
@@ -43,6 +48,14 @@ from stages.robot.dynamics import (
     GRAVITY_M_S2,
     closest_point_in_polygon,
     convex_hull,
+)
+from stages.validate.balance import (
+    COMMAND_MARGIN_FRACTION,
+    DcmPlan,
+    ankle_cop_limits,
+    dcm_plan,
+    dcm_zmp_command,
+    shrunk_sole_corners,
 )
 
 if TYPE_CHECKING:
@@ -59,10 +72,11 @@ BANDWIDTH_HZ = {
     "base": 2.0,
     "com": 1.5,
     "momentum": 1.0,  # angular momentum: first order, rate = 2 pi f (L_ref - L)
+    "dcm": 1.0,  # DCM error decay rate 2 pi f (balance.py); COM height: the "com" PD
 }
 WEIGHTS = {
     "contact": 1e3,
-    "com": 30.0,
+    "com": 300.0,
     "foot": 30.0,
     "base": 10.0,
     "hand": 1.0,
@@ -75,12 +89,14 @@ WEIGHTS = {
 }
 WRENCH_MOMENT_UNIT_M = 0.1  # moments are scaled by body weight x this lever
 SWITCH_DEBOUNCE_STEPS = 5  # a stance foot's switch must be off this many steps to drop it
-SUPPORT_MARGIN_M = 0.02  # the COM target stays this far inside the support polygon
 SUPPORT_REFRESH_STEPS = 25  # the support polygon is rebuilt this often (and on a switch)
-LANDING_DEPTH_M = 0.02
-CATCH_HEIGHT_M = 0.06  # a swing foot this low is put down when the COM leaves the support  # a foot due in stance but not touching aims this far below its reference
+LANDING_DEPTH_M = 0.02  # a foot due in stance but not touching aims this far below its reference
+CATCH_HEIGHT_M = 0.06  # a swing foot this low is put down while the ZMP command is clamped
 OFFSET_TIME_CONSTANT_S = 0.1  # low-pass of the stance feet's offset from their reference
 FORCE_MAX_BW = 5.0  # bound of a foot's normal force, body weights (numerics only)
+# yaw moment bound |m_z| <= mu / sqrt 2 f_z r, r this fraction of the mean of the sole's
+# four half-sizes (a rectangle's corners resist yaw at their distance from the centre)
+YAW_LEVER_FRACTION = 0.5
 
 
 def _pd(task: str) -> tuple[float, float]:
@@ -110,6 +126,7 @@ class Targets(NamedTuple):
     joint_vel: np.ndarray
     joint_acc: np.ndarray
     stance: np.ndarray  # (N, F) bool: the schedule
+    dcm: DcmPlan  # the feasible DCM plan of the schedule (balance.py)
 
 
 class Frames(NamedTuple):
@@ -119,11 +136,13 @@ class Frames(NamedTuple):
     sole: tuple[int, ...]  # (F,) frame ids
     hand: tuple[int, ...]  # (H,) frame ids
     sole_half_m: np.ndarray  # (F, 4) front, back, left, right extent from the centre
+    cop_half_m: np.ndarray  # (F, 4) the part of it the ankles hold the body weight over
 
 
-def controller_model(robot: Robot, mj_model) -> Frames:
+def controller_model(robot: Robot, mj_model, torque_limit_nm: np.ndarray) -> Frames:
     """Pinocchio model for control: the robot's, with MuJoCo's joint armature and frames
-    at the sole centres (foot axes) and at the hand keypoints."""
+    at the sole centres (foot axes) and at the hand keypoints; ``torque_limit_nm`` (config
+    order) bounds the centre of pressure each foot's ankle joints can hold."""
     import pinocchio as pin
 
     model = pin.Model(robot.pin_model)
@@ -157,7 +176,40 @@ def controller_model(robot: Robot, mj_model) -> Frames:
                 pin.Frame(f"wbc_{name}", body.parentJoint, placement, pin.FrameType.OP_FRAME)
             )
         )
-    return Frames(model, tuple(sole), tuple(hand), np.array(half))
+    half = np.array(half)
+    cop = _ankle_cop_half(robot, model, sole, half, torque_limit_nm)
+    return Frames(model, tuple(sole), tuple(hand), half, cop)
+
+
+def _ankle_cop_half(
+    robot: Robot, model, sole: list[int], half: np.ndarray, torque_limit_nm: np.ndarray
+) -> np.ndarray:
+    """(F, 4) each sole rectangle cut to where its foot's two nearest joints (the ankle)
+    can hold the whole body weight at the rest pose (``ankle_cop_limits``)."""
+    import pinocchio as pin
+
+    data = model.createData()
+    q = pin.neutral(model)
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    weight = float(sum(i.mass for i in model.inertias)) * GRAVITY_M_S2
+    limit_v = np.full(model.nv, np.inf)
+    limit_v[np.asarray(robot.pin_v_index)] = torque_limit_nm
+    out = []
+    for f, fid in enumerate(sole):
+        oMs = data.oMf[fid]
+        j, axes, origins, limits = model.frames[fid].parentJoint, [], [], []
+        for _ in range(2):  # the foot's joint and its parent: the ankle
+            J = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.WORLD)
+            iv = model.joints[j].idx_v
+            axes.append(oMs.rotation.T @ J[3:, iv])
+            origins.append(oMs.actInv(data.oMi[j].translation))
+            limits.append(limit_v[iv])
+            j = model.parents[j]
+        out.append(
+            ankle_cop_limits(half[f], np.array(axes), np.array(origins), np.array(limits), weight)
+        )
+    return np.array(out)
 
 
 def _world_ang_vel(R: np.ndarray, dt: float) -> np.ndarray:
@@ -218,10 +270,12 @@ def reference_targets(
     hand_vel = d(hand)
     joint_vel = ref.joint_vel_rad_s
     idx = np.minimum(np.round(ref.t_s * fps).astype(int), len(stance_frames) - 1)
+    stance = stance_frames[idx]
+    com_acc = d(com_vel)
     return Targets(
         com=com,
         com_vel=com_vel,
-        com_acc=d(com_vel),
+        com_acc=com_acc,
         momentum=mom,
         momentum_rate=d(mom),
         foot_pos=foot,
@@ -237,7 +291,8 @@ def reference_targets(
         joints=ref.joints_rad,
         joint_vel=joint_vel,
         joint_acc=d(joint_vel),
-        stance=stance_frames[idx],
+        stance=stance,
+        dcm=dcm_plan(com, com_acc, foot, foot_R, stance, frames.cop_half_m, dt),
     )
 
 
@@ -265,7 +320,7 @@ def _wrench_rows(mu: float, half: np.ndarray, fmax: float) -> tuple[np.ndarray, 
     proxsuite's infeasibility test well-posed."""
     m = mu / np.sqrt(2.0)
     front, back, left, right = half
-    yaw = m * min(front, back, left, right)
+    yaw = m * YAW_LEVER_FRACTION * 0.5 * (front + back + left + right)
     C = np.array(
         [
             [0, 0, -1, 0, 0, 0],  # f_z >= 0 (bounds per step)
@@ -348,6 +403,7 @@ class WbcController:
         self.kp = {k: g[0] for k, g in gains.items()}
         self.kd = {k: g[1] for k, g in gains.items()}
         self.k_momentum = 2.0 * np.pi * BANDWIDTH_HZ["momentum"]  # a first-order loop
+        self.k_dcm = 2.0 * np.pi * BANDWIDTH_HZ["dcm"]
         self.w_base, self.w_post = WEIGHTS["base"], WEIGHTS["posture"]
         self.H_const = np.zeros((nx, nx))
         self.H_const[3:6, 3:6] += self.w_base * np.eye(3)
@@ -392,13 +448,8 @@ class WbcController:
 
         # a touching foot whose reference sole is near the floor carries weight too
         self.low_ref = targets.foot_pos[:, :, 2] < CONTACT_HEIGHT_M
-        # sole rectangles shrunk by the margin, corners in the sole frames (z = 0)
-        corners = []
-        for front, back, left, right in frames.sole_half_m:
-            fx, bx = max(front - SUPPORT_MARGIN_M, 0.005), max(back - SUPPORT_MARGIN_M, 0.005)
-            ly, ry = max(left - SUPPORT_MARGIN_M, 0.005), max(right - SUPPORT_MARGIN_M, 0.005)
-            corners.append([[fx, ly, 0.0], [fx, -ry, 0.0], [-bx, ly, 0.0], [-bx, -ry, 0.0]])
-        self.corners = np.array(corners)  # (F, 4, 3)
+        # sole rectangles shrunk by the command margin, corners in the sole frames (z = 0)
+        self.corners = shrunk_sole_corners(frames.cop_half_m, COMMAND_MARGIN_FRACTION)
         self.untouched = np.zeros(F, dtype=int)  # steps since each switch last saw contact
         self.last_stance = np.zeros(F, dtype=bool)
         self.hull = None
@@ -420,7 +471,7 @@ class WbcController:
 
     def _support_target(self, stance: np.ndarray, feet, target: np.ndarray) -> np.ndarray | None:
         """The horizontal point of the support feet's polygon (sole rectangles shrunk
-        by ``SUPPORT_MARGIN_M``) closest to ``target``; None when ``target`` is inside or
+        by ``COMMAND_MARGIN_FRACTION``, ankle-limited) closest to ``target``; None when ``target`` is inside or
         no foot is in stance. The polygon is rebuilt on a contact switch and every
         ``SUPPORT_REFRESH_STEPS`` steps (stance feet do not move)."""
         if not stance.any():
@@ -442,6 +493,21 @@ class WbcController:
         if len(self.hull) > 2 and np.all(self.edge_n @ p <= self.edge_c):
             return None
         return closest_point_in_polygon(p, self.hull)
+
+    def _balance_zmp(
+        self, k: int, c: np.ndarray, vc: np.ndarray, stance: np.ndarray, feet, off: np.ndarray
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The commanded ZMP (horizontal, world) of the DCM tracking law (balance.py),
+        clamped into the stance feet's support polygon, and the clamped point again when
+        the clamp was active (the DCM is leaving what the feet can hold), else None.
+        No stance foot: (None, None)."""
+        if not stance.any():
+            return None, None
+        plan = self.tg.dcm
+        xi = c[:2] + vc[:2] / plan.omega
+        p = dcm_zmp_command(xi, plan, k, self.k_dcm, off[:2])
+        clamped = self._support_target(stance, feet, p)
+        return (p, None) if clamped is None else (clamped, clamped)
 
     def _state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Pinocchio ``q``, ``v`` from MuJoCo's (free joint: world linear velocity, body
@@ -488,11 +554,9 @@ class WbcController:
             self.offset += self.alpha * (d - self.offset)
         off = self.offset
 
-        # the COM target: the reference's, or the closest point over the support polygon
-        com_target = tg.com[k] + off
-        # support: the stance feet and those due down within the contact height (landing)
-        landing = np.array([feet[f].translation[2] < CONTACT_HEIGHT_M for f in range(F)])
-        inside = self._support_target(stance | (tg.stance[k] & landing), feet, com_target)
+        # balance: the ZMP that drives the DCM to its plan, inside the stance feet
+        c = data.com[0]
+        zmp_cmd, inside = self._balance_zmp(k, c, data.vcom[0], stance, feet, off)
 
         Jv, bv, wv = self.Jv, self.bv, self.wv
         kp, kd = self.kp["foot"], self.kd["foot"]
@@ -535,15 +599,13 @@ class WbcController:
         Ag, dhg = data.Ag, data.dhg
         inv_m = 1.0 / self.mass
         np.multiply(Ag[:3], inv_m, out=Jv[r : r + 3])
-        c = data.com[0]
         kp, kd = self.kp["com"], self.kd["com"]
-        e_c = com_target - c
-        if inside is None:  # the reference COM is over the support polygon: track it
-            bv[r : r + 3] = self.com_ff[k] + kp * (off - c) - kd * data.vcom[0] - inv_m * dhg.linear
-        else:  # it is not (it could not stay up there): hold the closest point inside
-            e_c[:2] = inside - c[:2]
-            bv[r : r + 3] = kp * e_c - kd * data.vcom[0] - inv_m * dhg.linear
-            bv[r + 2] += self.com_ff[k, 2] - kp * tg.com[k, 2]  # height: as the reference
+        e_c = tg.com[k] + off - c
+        # height (and, in flight, everything): the reference COM's PD
+        bv[r : r + 3] = self.com_ff[k] + kp * (off - c) - kd * data.vcom[0] - inv_m * dhg.linear
+        if zmp_cmd is not None:  # horizontal: the pendulum's acceleration about that ZMP
+            w2 = tg.dcm.omega**2
+            bv[r : r + 2] = w2 * (c[:2] - zmp_cmd) - inv_m * dhg.linear[:2]
         Jv[r + 3 : r + 6] = Ag[3:]
         bv[r + 3 : r + 6] = self.mom_ff[k] - self.k_momentum * data.hg.angular - dhg.angular
         r += 6

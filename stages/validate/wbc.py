@@ -367,12 +367,11 @@ class WbcController:
         self.nv, self.n, self.F, self.H = nv, n, F, H
         self.vi = np.asarray(robot.pin_v_index)
         self.qi = np.asarray(robot.pin_q_index)
-        # MuJoCo addresses (config order)
-        self.a, self.vb = sm.base_qpos, sm.base_dof
-        self.qpos_i, self.dof_i = sm.qpos_index, sm.dof_index
+        self.a = sm.base_qpos  # MuJoCo's free joint
         tau_max = np.zeros(nv)
         tau_max[self.vi] = sm.torque_limit_nm
         self.tau_max_j = tau_max[6:]
+        self.neg_tau_max_j = -self.tau_max_j
         damping = np.zeros(nv)
         damping[self.vi] = sm.model.dof_damping[sm.dof_index]
         self.damping = damping if damping.any() else None
@@ -396,7 +395,7 @@ class WbcController:
             self.l[sl] = lw
         self.fz_row = r0 + per_foot * np.arange(F)
         self.A, self.b = np.zeros((6, nx)), np.zeros(6)
-        self.JcT = np.zeros((nv, nw))
+        self.neg_unit6 = -self.unit6  # the contact Jacobians enter A and C as -J_c^T
 
         # the cost: constant part (base orientation, posture, wrench regularisation) ...
         gains = {k: _pd(k) for k in BANDWIDTH_HZ}
@@ -418,7 +417,9 @@ class WbcController:
         self.wv[6 * F + 6 :] = np.sqrt(WEIGHTS["hand"])
         self.w_contact, self.w_foot = np.sqrt(WEIGHTS["contact"]), np.sqrt(WEIGHTS["foot"])
         self.Jw = np.zeros_like(self.Jv)
-        self.Hq, self.g = np.zeros((nx, nx)), np.zeros(nx)
+        self.wb, self.JwTJw = np.zeros(self.n_rows), np.zeros((nv, nv))
+        self.Hq, self.g = self.H_const.copy(), np.zeros(nx)  # the wrench block is constant
+        self.H_const_q = self.H_const[:nv, :nv].copy()
         probe = model.createData()
         pin.computeAllTerms(model, probe, pin.neutral(model), np.zeros(nv))
         self.upper_only = not np.allclose(probe.M, probe.M.T)
@@ -444,6 +445,8 @@ class WbcController:
         self.hand_ff = ff("hand", targets.hand_pos, targets.hand_vel, targets.hand_acc)
         self.joint_ff = ff("posture", targets.joints, targets.joint_vel, targets.joint_acc)
         self.joint_ff *= -self.w_post  # enters the gradient directly
+        self.wp_kp = self.w_post * self.kp["posture"]
+        self.wp_kd = self.w_post * self.kd["posture"]
         self.base_w_ff = self.kd["base"] * targets.base_ang_vel
 
         # a touching foot whose reference sole is near the floor carries weight too
@@ -456,7 +459,20 @@ class WbcController:
         self.hull_key = None
         self.hull_age = 0
 
-        self.q, self.v, self.zero = np.zeros(model.nq), np.zeros(nv), np.zeros(nv)
+        self.q, self.v = np.zeros(model.nq), np.zeros(nv)
+        # MuJoCo -> Pinocchio state, one gather each: free joint x y z, quaternion x y z w
+        # (MuJoCo: w x y z), joints; the base's linear velocity is rotated per step
+        a, vb = sm.base_qpos, sm.base_dof
+        self.q_src = np.zeros(model.nq, dtype=int)
+        self.q_src[:7] = [a, a + 1, a + 2, a + 4, a + 5, a + 6, a + 3]
+        self.q_src[self.qi] = sm.qpos_index
+        self.v_src = np.zeros(nv, dtype=int)
+        self.v_src[:6] = np.arange(vb, vb + 6)
+        self.v_src[self.vi] = sm.dof_index
+        self.gravity_force = self.mass * model.gravity.linear  # in computeAllTerms' dh_g
+        self.zero_force = pin.Force.Zero()
+        self.sole_pos, self.hand_pos = np.zeros((F, 3)), np.zeros((H, 3))
+        self.sole_rot = np.zeros((F, 3, 3))
         self.R9 = np.zeros(9)
         self.R = self.R9.reshape(3, 3)
         self.offset = np.zeros(3)
@@ -469,7 +485,7 @@ class WbcController:
             np.zeros(N),
         )  # fmt: skip
 
-    def _support_target(self, stance: np.ndarray, feet, target: np.ndarray) -> np.ndarray | None:
+    def _support_target(self, stance: np.ndarray, target: np.ndarray) -> np.ndarray | None:
         """The horizontal point of the support feet's polygon (sole rectangles shrunk
         by ``COMMAND_MARGIN_FRACTION``, ankle-limited) closest to ``target``; None when ``target`` is inside or
         no foot is in stance. The polygon is rebuilt on a contact switch and every
@@ -480,7 +496,7 @@ class WbcController:
         self.hull_age += 1
         if key != self.hull_key or self.hull_age >= SUPPORT_REFRESH_STEPS:
             pts = [
-                feet[f].translation + self.corners[f] @ feet[f].rotation.T
+                self.sole_pos[f] + self.corners[f] @ self.sole_rot[f].T
                 for f in np.flatnonzero(stance)
             ]
             self.hull = convex_hull(np.concatenate(pts)[:, :2])
@@ -495,7 +511,7 @@ class WbcController:
         return closest_point_in_polygon(p, self.hull)
 
     def _balance_zmp(
-        self, k: int, c: np.ndarray, vc: np.ndarray, stance: np.ndarray, feet, off: np.ndarray
+        self, k: int, c: np.ndarray, vc: np.ndarray, stance: np.ndarray, off: np.ndarray
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The commanded ZMP (horizontal, world) of the DCM tracking law (balance.py),
         clamped into the stance feet's support polygon, and the clamped point again when
@@ -506,21 +522,50 @@ class WbcController:
         plan = self.tg.dcm
         xi = c[:2] + vc[:2] / plan.omega
         p = dcm_zmp_command(xi, plan, k, self.k_dcm, off[:2])
-        clamped = self._support_target(stance, feet, p)
+        clamped = self._support_target(stance, p)
         return (p, None) if clamped is None else (clamped, clamped)
 
     def _state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Pinocchio ``q``, ``v`` from MuJoCo's (free joint: world linear velocity, body
         angular velocity; Pinocchio: both in the base frame)."""
-        q, v, a, vb = self.q, self.v, self.a, self.vb
-        q[:3] = qpos[a : a + 3]
-        q[3:6] = qpos[a + 4 : a + 7]  # x y z w
-        q[6] = qpos[a + 3]
-        q[self.qi] = qpos[self.qpos_i]
+        np.take(qpos, self.q_src, out=self.q)
+        np.take(qvel, self.v_src, out=self.v)
+        a = self.a
         self.quat2mat(self.R9, qpos[a + 3 : a + 7])
-        v[:3] = qvel[vb : vb + 3] @ self.R  # R^T v_world
-        v[3:6] = qvel[vb + 3 : vb + 6]
-        v[self.vi] = qvel[self.dof_i]
+        self.v[:3] = self.v[:3] @ self.R  # R^T v_world
+
+    def _robot_terms(self) -> None:
+        """One Pinocchio pass at the current ``q``, ``v``: the mass matrix, nonlinear
+        effects, centroidal momentum and its drift, and the task frames' placements."""
+        model, data = self.model, self.data
+        # computeAllTerms adds the root's force into data.f[0] without clearing it first
+        # (Pinocchio 4.1; a fresh Data starts at zero), and dh_g is read from it
+        data.f[0] = self.zero_force
+        self.pin.computeAllTerms(model, data, self.q, self.v)
+        self.pin.updateFramePlacements(model, data)
+        # computeAllTerms' joint accelerations are those at zero qdd (its RNEA pass): the
+        # frames' drifts; its dh_g counts gravity, the momentum's drift does not
+        self.dhg_lin = data.dhg.linear + self.gravity_force
+        self.dhg_ang = data.dhg.angular
+        for f, fid in enumerate(self.fr.sole):
+            oMf = data.oMf[fid]
+            self.sole_pos[f] = oMf.translation
+            self.sole_rot[f] = oMf.rotation
+        for i, fid in enumerate(self.fr.hand):
+            self.hand_pos[i] = data.oMf[fid].translation
+
+    def qp_problem(self) -> tuple[np.ndarray, ...]:
+        """The last step's QP ``(H, g, A, b, C, l, u)``: minimise ``x^T H x / 2 + g^T x``
+        subject to ``A x = b`` and ``l <= C x <= u``, ``x`` = (qdd, scaled wrenches)."""
+        return self.Hq, self.g, self.A, self.b, self.C, self.l, self.u
+
+    def torques(self, x: np.ndarray) -> np.ndarray:
+        """Joint torques (config order) of a solution ``x`` of the last step's QP:
+        ``M_j qdd + h_j - J_c,j^T w``."""
+        nj = self.nv - 6
+        tau_v = self.C[:nj] @ x
+        tau_v += self.h[6:]
+        return tau_v[self.vi - 6]  # Pinocchio v order -> config order
 
     def step(self, k: int, qpos: np.ndarray, qvel: np.ndarray, touching: np.ndarray) -> np.ndarray:
         """Joint torques (config order) for step ``k`` from the measured state and the
@@ -528,14 +573,12 @@ class WbcController:
         t0 = time.perf_counter()
         pin, model, data, tg, lg = self.pin, self.model, self.data, self.tg, self.log
         self._state(qpos, qvel)
+        self._robot_terms()
         q, v, nv, F = self.q, self.v, self.nv, self.F
-        pin.computeAllTerms(model, data, q, v)
-        pin.computeCentroidalMomentumTimeVariation(model, data, q, v, self.zero)
-        pin.updateFramePlacements(model, data)
         M = data.M
         if self.upper_only:  # older Pinocchio fills only the upper triangle
             M = np.triu(M) + np.triu(M, 1).T
-        h = data.nle if self.damping is None else data.nle + self.damping * v
+        h = self.h = data.nle if self.damping is None else data.nle + self.damping * v
         # contact switches debounced: a stance foot stays in stance through a short
         # loss of contact (MuJoCo's soft contacts flicker at the sole's corners)
         self.untouched = np.where(touching, 0, self.untouched + 1)
@@ -544,37 +587,37 @@ class WbcController:
         self.last_stance = stance
 
         # the stance feet's horizontal offset from their reference (targets move with them)
-        feet = [data.oMf[fid] for fid in self.fr.sole]
-        if stance.any():
-            d = np.zeros(3)
-            for f in np.flatnonzero(stance):
-                d += feet[f].translation - tg.foot_pos[k, f]
-            d *= 1.0 / stance.sum()
+        sole_pos = self.sole_pos
+        n_stance = int(stance.sum())
+        if n_stance:
+            d = (sole_pos[stance] - tg.foot_pos[k, stance]).sum(axis=0)
+            d *= 1.0 / n_stance
             d[2] = 0.0
             self.offset += self.alpha * (d - self.offset)
         off = self.offset
 
         # balance: the ZMP that drives the DCM to its plan, inside the stance feet
         c = data.com[0]
-        zmp_cmd, inside = self._balance_zmp(k, c, data.vcom[0], stance, feet, off)
+        zmp_cmd, inside = self._balance_zmp(k, c, data.vcom[0], stance, off)
 
-        Jv, bv, wv = self.Jv, self.bv, self.wv
+        Jv, bv, wv, A, C = self.Jv, self.bv, self.wv, self.A, self.C
+        nj = nv - 6
         kp, kd = self.kp["foot"], self.kd["foot"]
         for f, fid in enumerate(self.fr.sole):
             J = pin.getFrameJacobian(model, data, fid, self.LWA)
             drift = pin.getFrameClassicalAcceleration(model, data, fid, self.LWA).vector
-            np.multiply(
-                pin.getFrameJacobian(model, data, fid, self.LOCAL).T,
-                self.unit6,
-                out=self.JcT[:, 6 * f : 6 * f + 6],
-            )
+            # the foot's wrench (scaled) in the dynamics rows: -J_c^T w, J_c in the foot axes
+            JcT = pin.getFrameJacobian(model, data, fid, self.LOCAL).T
+            cols = slice(nv + 6 * f, nv + 6 * f + 6)
+            np.multiply(JcT[:6], self.neg_unit6, out=A[:, cols])
+            np.multiply(JcT[6:], self.neg_unit6, out=C[:nj, cols])
             r = 6 * f
             Jv[r : r + 6] = J
             if stance[f]:  # stance: zero acceleration
                 np.negative(drift, out=bv[r : r + 6])
                 wv[r : r + 6] = self.w_contact
                 continue
-            p = feet[f].translation
+            p = sole_pos[f]
             e_p = tg.foot_pos[k, f] + off - p
             vel = J @ v
             vel *= kd
@@ -589,64 +632,58 @@ class WbcController:
                 drop = p[2] + LANDING_DEPTH_M - tg.foot_pos[k, f, 2]
                 e_p[2] -= drop
                 bv[r + 2] -= kp * drop
-            e_r = pin.log3(tg.foot_rot[k, f] @ feet[f].rotation.T)
+            e_r = pin.log3(tg.foot_rot[k, f] @ self.sole_rot[f].T)
             e_r *= kp
             bv[r + 3 : r + 6] = self.foot_rot_ff[k, f] + e_r - vel[3:]
             wv[r : r + 6] = self.w_foot
             lg.foot_err_m[k, f] = e_p
 
         r = 6 * F  # centre of mass and angular momentum
-        Ag, dhg = data.Ag, data.dhg
+        Ag = data.Ag
         inv_m = 1.0 / self.mass
         np.multiply(Ag[:3], inv_m, out=Jv[r : r + 3])
         kp, kd = self.kp["com"], self.kd["com"]
         e_c = tg.com[k] + off - c
         # height (and, in flight, everything): the reference COM's PD
-        bv[r : r + 3] = self.com_ff[k] + kp * (off - c) - kd * data.vcom[0] - inv_m * dhg.linear
+        drift_c = inv_m * self.dhg_lin
+        bv[r : r + 3] = self.com_ff[k] + kp * (off - c) - kd * data.vcom[0] - drift_c
         if zmp_cmd is not None:  # horizontal: the pendulum's acceleration about that ZMP
             w2 = tg.dcm.omega**2
-            bv[r : r + 2] = w2 * (c[:2] - zmp_cmd) - inv_m * dhg.linear[:2]
+            bv[r : r + 2] = w2 * (c[:2] - zmp_cmd) - drift_c[:2]
         Jv[r + 3 : r + 6] = Ag[3:]
-        bv[r + 3 : r + 6] = self.mom_ff[k] - self.k_momentum * data.hg.angular - dhg.angular
+        bv[r + 3 : r + 6] = self.mom_ff[k] - self.k_momentum * data.hg.angular - self.dhg_ang
         r += 6
         kp, kd = self.kp["hand"], self.kd["hand"]
         for i, fid in enumerate(self.fr.hand):
-            J = pin.getFrameJacobian(model, data, fid, self.LWA)[:3]
+            J = Jv[r : r + 3]
+            J[:] = pin.getFrameJacobian(model, data, fid, self.LWA)[:3]
             drift = pin.getFrameClassicalAcceleration(model, data, fid, self.LWA).linear
-            p = data.oMf[fid].translation
-            e_h = tg.hand_pos[k, i] + off - p
-            Jv[r : r + 3] = J
+            p = self.hand_pos[i]
+            lg.hand_err_m[k, i] = tg.hand_pos[k, i] + off - p
             bv[r : r + 3] = self.hand_ff[k, i] + kp * (off - p) - kd * (J @ v) - drift
-            lg.hand_err_m[k, i] = e_h
             r += 3
 
         # cost: the rows above weighted, plus base orientation and posture (selections)
         Jw = np.multiply(Jv, wv[:, None], out=self.Jw)
         Hq, g = self.Hq, self.g
-        np.add(self.H_const[:nv, :nv], Jw.T @ Jw, out=Hq[:nv, :nv])
-        Hq[nv:, nv:] = self.H_const[nv:, nv:]
-        g[:nv] = -(Jw.T @ (wv * bv))
+        np.matmul(Jw.T, Jw, out=self.JwTJw)
+        np.add(self.H_const_q, self.JwTJw, out=Hq[:nv, :nv])
+        np.multiply(wv, bv, out=self.wb)
+        np.matmul(self.wb, Jw, out=g[:nv])
+        np.negative(g[:nv], out=g[:nv])
         R = self.R
         e_b = pin.log3(tg.base_rot[k] @ R.T)
         w_des = self.base_w_ff[k] + self.kp["base"] * e_b - self.kd["base"] * (R @ v[3:6])
         g[3:6] -= self.w_base * (R.T @ w_des)
         vi = self.vi
-        wp = self.w_post
-        g[vi] += (
-            self.joint_ff[k]
-            + (wp * self.kp["posture"]) * q[self.qi]
-            + (wp * self.kd["posture"]) * v[vi]
-        )
+        g[vi] += self.joint_ff[k] + self.wp_kp * q[self.qi] + self.wp_kd * v[vi]
 
         # dynamics: the base rows are equalities, the joint rows' torques inside the limits
-        JcT, A, C, l, u = self.JcT, self.A, self.C, self.l, self.u
+        l, u = self.l, self.u
         A[:, :nv] = M[:6]
-        A[:, nv:] = -JcT[:6]
         np.negative(h[:6], out=self.b)
-        nj = nv - 6
         C[:nj, :nv] = M[6:]
-        C[:nj, nv:] = -JcT[6:]
-        np.subtract(-self.tau_max_j, h[6:], out=l[:nj])
+        np.subtract(self.neg_tau_max_j, h[6:], out=l[:nj])
         np.subtract(self.tau_max_j, h[6:], out=u[:nj])
         l[self.fz_row] = np.where(stance, -FORCE_MAX_BW, 0.0)  # -f_z; swing feet: f_z = 0
 
@@ -661,9 +698,7 @@ class WbcController:
             self.started = True
         ok = qp.results.info.status == self.solved
         if ok:  # else: the last torques again (counted)
-            x = qp.results.x
-            tau_v = M[6:] @ x[:nv] + h[6:] - JcT[6:] @ x[nv:]
-            self.tau = tau_v[vi - 6]  # Pinocchio v order -> config order
+            self.tau = self.torques(qp.results.x)
         lg.com_err_m[k] = e_c
         lg.base_err_rad[k] = e_b
         lg.stance[k] = stance

@@ -57,6 +57,7 @@ from stages.validate.balance import (
     dcm_zmp_command,
     shrunk_sole_corners,
 )
+from stages.validate.wbc_qp import QP_SOLVER
 
 if TYPE_CHECKING:
     from stages.robot import Robot
@@ -354,9 +355,8 @@ class WbcController:
         import mujoco
         import pinocchio as pin
 
-        from stages.robot.qp_solver import load_proxsuite
+        from stages.validate.wbc_qp import WbcQp
 
-        proxsuite = load_proxsuite()  # the bit-reproducible build
         self.pin, self.quat2mat = pin, mujoco.mju_quat2Mat
         self.LWA, self.LOCAL = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, pin.ReferenceFrame.LOCAL
         self.fr, self.tg = frames, targets
@@ -424,14 +424,7 @@ class WbcController:
         pin.computeAllTerms(model, probe, pin.neutral(model), np.zeros(nv))
         self.upper_only = not np.allclose(probe.M, probe.M.T)
 
-        self.qp = proxsuite.proxqp.dense.QP(nx, 6, n_in)
-        self.qp.settings.eps_abs = 1e-6
-        self.qp.settings.max_iter = 200
-        # proxsuite's default (1e-4) reports warm-started, feasible problems infeasible
-        self.qp.settings.eps_primal_inf = 1e-12
-        self.warm = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-        self.solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-        self.started = False
+        self.qp = WbcQp(nv, F, per_foot)
 
         # per-step reference terms of the PD laws, e.g. com_acc + Kp com + Kd com_vel, so
         # that the loop only adds the measured part
@@ -505,10 +498,19 @@ class WbcController:
             e = np.roll(self.hull, -1, axis=0) - self.hull
             self.edge_n = np.stack([e[:, 1], -e[:, 0]], axis=1)
             self.edge_c = np.einsum("ij,ij->i", self.edge_n, self.hull)
+            self.edge, self.edge_len2 = e, np.maximum(np.einsum("ij,ij->i", e, e), 1e-18)
         p = target[:2]
-        if len(self.hull) > 2 and np.all(self.edge_n @ p <= self.edge_c):
+        hull = self.hull
+        if len(hull) <= 2:
+            return closest_point_in_polygon(p, hull)
+        if np.all(self.edge_n @ p <= self.edge_c):
             return None
-        return closest_point_in_polygon(p, self.hull)
+        # closest_point_in_polygon over every edge at once: the nearest of the points of
+        # the edges closest to p (the first one on a tie)
+        t = np.einsum("ij,ij->i", p - hull, self.edge) / self.edge_len2
+        np.clip(t, 0.0, 1.0, out=t)
+        points = hull + t[:, None] * self.edge
+        return points[np.argmin(np.hypot(*(p - points).T))]
 
     def _balance_zmp(
         self, k: int, c: np.ndarray, vc: np.ndarray, stance: np.ndarray, off: np.ndarray
@@ -687,18 +689,10 @@ class WbcController:
         np.subtract(self.tau_max_j, h[6:], out=u[:nj])
         l[self.fz_row] = np.where(stance, -FORCE_MAX_BW, 0.0)  # -f_z; swing feet: f_z = 0
 
-        qp = self.qp
-        if self.started:
-            qp.update(Hq, g, A, self.b, C, l, u)
-            qp.solve()
-        else:  # the first solve cold; from then on warm-started from the last step's
-            qp.init(Hq, g, A, self.b, C, l, u)
-            qp.solve()
-            qp.settings.initial_guess = self.warm
-            self.started = True
-        ok = qp.results.info.status == self.solved
+        x = self.qp.solve(Hq, g, A, self.b, C, l, u, stance)
+        ok = x is not None
         if ok:  # else: the last torques again (counted)
-            self.tau = self.torques(qp.results.x)
+            self.tau = self.torques(x)
         lg.com_err_m[k] = e_c
         lg.base_err_rad[k] = e_b
         lg.stance[k] = stance
@@ -709,8 +703,6 @@ class WbcController:
 
 def wbc_metrics(ctrl: WbcController, n_steps: int) -> dict:
     """Task errors and solver outcome over the simulated steps (docs/validation.md)."""
-    from stages.robot.qp_solver import qp_build
-
     lg = ctrl.log
     sl = slice(0, n_steps)
 
@@ -735,7 +727,7 @@ def wbc_metrics(ctrl: WbcController, n_steps: int) -> dict:
         "wbc_stance_planned_not_touching_pct": 100.0 * float(late.mean()) if n_steps else 0.0,
         "wbc_qp_failed_steps": int(np.sum(~lg.qp_ok[sl])),
         "wbc_step_us_mean": 1e6 * float(lg.solve_s[sl].mean()) if n_steps else None,
-        "wbc_qp_build": qp_build(),
+        "wbc_qp_solver": QP_SOLVER,
         "wbc_bandwidth_hz": dict(BANDWIDTH_HZ),
         "wbc_weights": dict(WEIGHTS),
     }

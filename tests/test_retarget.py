@@ -450,10 +450,9 @@ def test_compiled_window_loop_equals_casadi_map(robots: dict) -> None:
     assert np.abs(a[1]).max() > 0 and np.abs(a[4]).max() > 0
 
 
-def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
-    """The assembled gradient of the augmented-Lagrangian merit (tracking, accelerations,
-    every constraint kind active somewhere, self-collision rows too, fixed leading frames)
-    vs central differences; the band matrix is symmetric positive definite."""
+def _banded_case(robots: dict):  # noqa: ANN202
+    """A 10-frame Qinglong window with every constraint kind active somewhere, self-collision
+    rows too and two held leading frames: (B, fm, X, pr, o, mu, lin, ev, tm, band, G)."""
     import stages.retarget.solver.banded as B
     from stages.retarget.compiled import compiled_frame_model
     from stages.retarget.solver.problem import Window
@@ -475,6 +474,7 @@ def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
     upper = np.concatenate([np.full(6, np.inf), lim.upper_rad])
     stance = np.zeros((w - 1, 2), bool)
     stance[2:7, 0] = True
+    stance[5:9, 1] = True
     pr = Window(P, np.full(nx, 3.0), lower, upper, np.full(nx - 6, 0.02),
                    fm.ground_lower_m + 0.85, stance, 2)  # fmt: skip
     o = B.Options(rho_ground=1e3, rho_stance=1e3, rho_velocity=1e3, rho_bounds=1e3,
@@ -488,13 +488,22 @@ def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
                         np.zeros((rows, nx - 6)), np.zeros(rows), X, np.zeros((w, n_pairs)))  # fmt: skip
     ev = B._evaluate(fm, X, pr)
     tm = B._terms(X, ev, pr, mu, o, lin)
-    assert all(int((pi > 0).sum()) > 0 for pi in tm.pi[:4])
-    assert 0 < int((tm.pi_self > 0).sum()) < rows
     band = B._Band(w, nx)
     G0, _ = B._base_system(ev, tm, pr, o, band)
     G = B._with_inequalities(G0, band, tuple(pi > 0 for pi in tm.pi), tm, ev, mu, pr, o,
                              (lin, tm.pi_self > 0))  # fmt: skip
-    d = rng.normal(size=(w, nx))
+    return B, fm, X, pr, o, mu, lin, ev, tm, band, G
+
+
+def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
+    """The assembled gradient of the augmented-Lagrangian merit (tracking, accelerations,
+    every constraint kind active somewhere, self-collision rows too, fixed leading frames)
+    vs central differences; the band matrix is symmetric positive definite."""
+    B, fm, X, pr, o, mu, lin, ev, tm, band, G = _banded_case(robots)
+    assert all(int((pi > 0).sum()) > 0 for pi in tm.pi[:4])
+    assert 0 < int((tm.pi_self > 0).sum()) < len(lin.frame)
+    rng = np.random.default_rng(1)
+    d = rng.normal(size=X.shape)
     d[:2] = 0.0
     eps = 1e-6
     phi = [B._terms(Y, B._evaluate(fm, Y, pr), pr, mu, o, lin).phi
@@ -506,22 +515,113 @@ def test_banded_gradient_matches_finite_differences(robots: dict) -> None:
     np.testing.assert_allclose(band.factor_solve(G), np.linalg.solve(M, G.ravel()), rtol=1e-8)
 
 
+def test_banded_matrix_is_the_dense_gauss_newton_matrix(robots: dict) -> None:
+    """The band equals the Gauss-Newton matrix of the merit's quadratic model assembled
+    densely, term by term, from the per-frame Jacobians: tracking blocks, second
+    differences, stance pairs, active ground, self-collision, velocity and bound rows;
+    held frames are identity rows."""
+    B, fm, X, pr, o, mu, lin, ev, tm, band, _ = _banded_case(robots)
+    w, nx = X.shape
+    n = w * nx
+    M = np.zeros((n, n))
+
+    def at(t: int) -> slice:
+        return slice(t * nx, (t + 1) * nx)
+
+    def add_rows(J: np.ndarray, rho: float) -> None:  # rows (k, n) of a penalty
+        M[:] += rho * J.T @ J
+
+    for t in range(w):
+        H = np.triu(ev.H[t])
+        M[at(t), at(t)] += H + np.triu(H, 1).T
+    D2 = np.zeros((w - 2, w))
+    for t in range(w - 2):
+        D2[t, t : t + 3] = (1.0, -2.0, 1.0)
+    M[:] += np.kron(D2.T @ D2, np.diag(pr.s_acc**2))
+    for t in range(w - 1):
+        for foot in range(2):
+            if pr.stance[t, foot]:
+                J = np.zeros((2, n))
+                J[:, at(t + 1)] = ev.JF[t + 1, 2 * foot : 2 * foot + 2]
+                J[:, at(t)] -= ev.JF[t, 2 * foot : 2 * foot + 2]
+                add_rows(J, o.rho_stance)
+    for t, i in zip(*np.nonzero(tm.pi[0] > 0)):
+        J = np.zeros((1, n))
+        J[0, at(t)] = ev.Jg[t, i]
+        add_rows(J, o.rho_ground)
+    for r in np.flatnonzero(tm.pi_self > 0):
+        J = np.zeros((1, n))
+        J[0, at(lin.frame[r])] = lin.J[r]
+        add_rows(J, o.rho_self)
+    for pi in tm.pi[1:3]:  # velocity rows x[t + 1] - x[t] of the joints
+        for t, j in zip(*np.nonzero(pi > 0)):
+            J = np.zeros((1, n))
+            J[0, (t + 1) * nx + 6 + j], J[0, t * nx + 6 + j] = 1.0, -1.0
+            add_rows(J, o.rho_velocity)
+    for pi in tm.pi[3:5]:
+        M[np.diag_indices(n)] += o.rho_bounds * (pi > 0).ravel()
+    held = np.arange(pr.n_fixed * nx)
+    M[held, :] = 0.0
+    M[:, held] = 0.0
+    M[held, held] = 1.0
+    np.testing.assert_allclose(band.dense(), M, rtol=1e-10, atol=1e-8 * np.abs(M).max())
+
+
 def test_banded_and_ipopt_solve_the_same_problem(motions: dict[str, Motion], robots: dict) -> None:
-    """Both solvers: every hard constraint holds; tracking errors within 1 cm."""
+    """Both solvers converge, every hard constraint holds; tracking errors within 1 cm and
+    the same objective (0.2 %)."""
     from stages.retarget.metrics import robot_keypoints
     from stages.retarget.solve import retarget_nlp
 
     robot = robots["unitree_g1"]
     m = _slice(motions["01_01"], 200, 120)
-    err = {}
+    err, cost = {}, {}
     for solver in ("banded", "ipopt"):
         res = retarget_nlp(m, robot, 30.0, solver=solver)
+        assert res.converged, solver
+        cost[solver] = res.objective
         q = res.qpos[:, 7:]
         assert np.max(np.abs(np.diff(q, axis=0)) * 30.0 / robot.limits.velocity_rad_s) <= 1.0
         assert _sole_heights(robot, res.qpos).min() > -1e-4
         kp = robot_keypoints(robot, res.qpos)
         err[solver] = np.linalg.norm(kp - res.targets.positions_m, axis=-1).mean()
     assert abs(err["banded"] - err["ipopt"]) < 0.01
+    assert cost["banded"] == pytest.approx(cost["ipopt"], rel=2e-3)
+
+
+def _fast_131_03(motions: dict[str, Motion]) -> Motion:
+    """A stress-set-like piece: 131_03 (arm swings, turns) at twice its speed, 138 frames at
+    30 fps (one window)."""
+    from stages.motion.transforms import speed_up
+
+    return _slice(speed_up(motions["131_03"], 2), 0, 600)
+
+
+def test_banded_converges_on_a_fast_clip_without_retries(
+    motions: dict[str, Motion], robots: dict
+) -> None:
+    """Qinglong on 131_03 at 2x speed: the window converges at the first attempt, every
+    constraint family holds and nothing is repaired after the solve."""
+    from stages.retarget.solve import retarget_nlp
+
+    res = retarget_nlp(_fast_131_03(motions), robots["qinglong"], 30.0)
+    assert res.converged
+    assert all(w.status == "converged" and not w.attempts for w in res.windows)
+    assert res.repair.lift_m.max() <= 1e-3 and res.repair.clip_rad.max() <= 1e-4
+
+
+@pytest.mark.slow
+def test_banded_objective_matches_ipopt_on_a_fast_clip(
+    motions: dict[str, Motion], robots: dict
+) -> None:
+    """The same fast Qinglong piece: the banded solver's objective is within 0.5 % of
+    IPOPT's on the same NLP (IPOPT: ~15 CPU-s)."""
+    from stages.retarget.solve import retarget_nlp
+
+    m = _fast_131_03(motions)
+    b, i = (retarget_nlp(m, robots["qinglong"], 30.0, solver=s) for s in ("banded", "ipopt"))
+    assert b.converged and i.converged
+    assert b.objective == pytest.approx(i.objective, rel=5e-3)
 
 
 def test_parallel_segments_keep_constraints_across_seams(

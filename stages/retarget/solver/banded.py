@@ -244,6 +244,29 @@ def _lower_mask(nx: int) -> np.ndarray:
     return np.tril(np.ones((nx, nx)))
 
 
+def _transposed(J: np.ndarray) -> np.ndarray:
+    """(n, k, m) -> (n, m, k) C-contiguous (stacked products with it run on BLAS)."""
+    return np.ascontiguousarray(J.transpose(0, 2, 1))
+
+
+def _per_frame_sum(t: np.ndarray, v: np.ndarray, w: int) -> np.ndarray:
+    """(w, n) sums of the rows v (R, n) by their frame t (R,), sorted."""
+    out = np.zeros((w, v.shape[1]))
+    fr, start = np.unique(t, return_index=True)
+    out[fr] = np.add.reduceat(v, start, axis=0)
+    return out
+
+
+def _frame_grams(t: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The frames of the rows J (R, nx) (frame t, sorted) and each frame's J^T J: the rows
+    of each frame packed into a zero-padded (frames, most rows, nx) stack, so the products
+    are as small as the frames' active rows."""
+    fr, start, count = np.unique(t, return_index=True, return_counts=True)
+    per_frame = np.zeros((len(fr), count.max(), J.shape[1]))
+    per_frame[np.repeat(np.arange(len(fr)), count), np.arange(len(t)) - np.repeat(start, count)] = J
+    return fr, _transposed(per_frame) @ per_frame
+
+
 def _penalty(mu: np.ndarray, c: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
     """Multiplier estimate max(0, mu - rho c) and the merit term of ``c >= 0`` per row."""
     pi = np.maximum(0.0, mu - rho * c)
@@ -342,24 +365,29 @@ def _base_system(
     accelerations, stance."""
     w, nx = ev.grad.shape
     G = ev.grad.copy()
-    D = ev.H.transpose(0, 2, 1).copy()  # the column-major upper triangles, as in memory
+    D = ev.H.transpose(0, 2, 1)  # the column-major upper triangles, as in memory
     scale = np.einsum("tii->ti", D).copy()  # damping scale: curvature of the cost alone
-    st = np.flatnonzero(pr.stance.any(axis=1)) if w > 1 else np.zeros(0, int)
-    if st.size:  # stance: e = F(t+1) - F(t) on the masked rows
-        pe = tm.pi_e[st][:, None, :]
-        m = np.repeat(pr.stance[st], 2, axis=1)[:, :, None]
-        Ja, Jb = ev.JF[st] * m, ev.JF[st + 1] * m
-        G[st + 1] += (pe @ Jb)[:, 0]
-        G[st] -= (pe @ Ja)[:, 0]
+    cross = None  # the stance rows' (t, t + 1) blocks, transposed
+    if w > 1 and pr.stance.any():  # stance: e = F(t+1) - F(t) on the masked rows
+        # Every frame pair at once (slices, no gather): pairs out of stance have zero rows.
+        m = np.repeat(pr.stance, 2, axis=1)[:, :, None].astype(float)
+        Ja, Jb = ev.JF[:-1] * m, ev.JF[1:] * m
+        pe = tm.pi_e[:, None, :]
+        G[1:] += (pe @ Jb)[:, 0]
+        G[:-1] -= (pe @ Ja)[:, 0]
         rho = o.rho_stance
-        JbT = Jb.transpose(0, 2, 1)
-        low = rho * _lower_mask(nx)
-        D[st] += (Ja.transpose(0, 2, 1) @ Ja) * low  # st is strictly increasing
-        D[st + 1] += (JbT @ Jb) * low
+        # Contiguous transposes: numpy's stacked matmul with an inner size of 4 is ~8x
+        # slower on a transposed view than on a copy.
+        JaT, JbT = _transposed(Ja), _transposed(Jb)
+        S = np.zeros((w, nx, nx))
+        S[:-1] = JaT @ Ja
+        S[1:] += JbT @ Jb
+        D = D + S * (rho * _lower_mask(nx))
+        cross = rho * (JbT @ Ja)
     band.buf[:] = 0.0
     band.diag_blocks += D
-    if st.size:
-        band.next_blocks[st] -= rho * (JbT @ Ja)  # the (t, t + 1) block, transposed
+    if cross is not None:
+        band.next_blocks -= cross
     if w > 2:  # accelerations
         sA = pr.s_acc * tm.A
         G[:-2] += sA
@@ -407,31 +435,25 @@ def _with_inequalities(
     for fam, rows, m, a in zip(families, ev.fam, mu.family, act[5:]):
         _add_family(G, band, rows, m, a, fam.rho * o.rho_family)
     q = [np.where(a, m - rho * c, 0.0) for m, c, rho, a in zip(mu[:5], tm.c, _rhos(o), act)]
-    # Ground rows: dense per frame.
+    # Ground rows: each frame's active rows.
     ag = act[0].copy()
     f = w - pr.n_fixed_tail
     ag[:k] = False
     ag[f:] = False
-    fr = np.flatnonzero(ag.any(axis=1))
-    if fr.size:
-        Jg = ev.Jg[fr]
-        G[fr] -= (q[0][fr, None, :] @ Jg)[:, 0]
-        Ja = Jg * ag[fr][:, :, None]
-        band.diag_blocks[fr] += (Ja.transpose(0, 2, 1) @ Ja) * (o.rho_ground * _lower_mask(nx))
-    # Self-collision rows: dense per frame, like the ground rows.
+    t, point = np.nonzero(ag)  # sorted by frame
+    if t.size:
+        G -= _per_frame_sum(t, q[0][t, point, None] * ev.Jg[t, point], w)
+        fr, JtJ = _frame_grams(t, ev.Jg[t, point])
+        band.diag_blocks[fr] += JtJ * (o.rho_ground * _lower_mask(nx))
+    # Self-collision rows: per frame, like the ground rows.
     lin, a_self = act_self or (Linearisation.empty(G), np.zeros(0, bool))
     rows = np.flatnonzero(a_self & (lin.frame >= k) & (lin.frame < f))
     if rows.size:
         t = lin.frame[rows]  # sorted
         J = lin.J[rows]
         q_self = mu.self_collision[t, lin.pair[rows]] - o.rho_self * tm.c_self[rows]
-        fr, start, count = np.unique(t, return_index=True, return_counts=True)
-        G[fr] -= np.add.reduceat(q_self[:, None] * J, start, axis=0)
-        per_frame = np.zeros((len(fr), count.max(), nx))  # each frame's rows, zero-padded
-        per_frame[
-            np.repeat(np.arange(len(fr)), count), np.arange(len(t)) - np.repeat(start, count)
-        ] = J
-        JtJ = per_frame.transpose(0, 2, 1) @ per_frame
+        G -= _per_frame_sum(t, q_self[:, None] * J, w)
+        fr, JtJ = _frame_grams(t, J)
         band.diag_blocks[fr] += JtJ * (o.rho_self * _lower_mask(nx))
     # Velocity limits (joints): c = vmax -+ (x[t+1] - x[t]).
     pv = q[1] - q[2]

@@ -4,7 +4,8 @@ keeps its control law: replayed from the states of stored reference runs
 the same optimum, and its torques are as close to that optimum as the reference's were.
 
 The runs are compared open loop, step by step: a closed loop through MuJoCo's contacts
-would amplify a rounding difference into a different motion within a second."""
+would amplify a rounding difference into a different motion within a second. A deliberate
+change of the control law rewrites the references: ``python tests/wbc_reference.py``."""
 
 import numpy as np
 import pytest

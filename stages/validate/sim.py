@@ -247,6 +247,13 @@ def simulate(
     robot_root = m.body_rootid[sm.base_body]
     on_robot = m.body_rootid[geom_body] == robot_root  # (ngeom,) geoms of the robot
     foot_of_geom = foot_of_body[geom_body]  # (ngeom,) foot index or -1
+    # (ngeom, ngeom): the foot a contact between two geoms touches the floor with, or -1
+    off_robot = ~on_robot
+    foot_of_pair = np.where(
+        off_robot[None, :],
+        foot_of_geom[:, None],
+        np.where(off_robot[:, None], foot_of_geom[None, :], -1),
+    )
     touching = np.zeros(len(feet), dtype=bool)  # the feet's contact switches
     act = sm.actuator_index
 
@@ -286,12 +293,7 @@ def simulate(
             touching[:] = False
             if d.ncon:  # contacts of the last step: a foot geom against a non-robot geom
                 g = d.contact.geom
-                floor = ~on_robot[g]
-                f = np.where(
-                    floor[:, 1],
-                    foot_of_geom[g[:, 0]],
-                    np.where(floor[:, 0], foot_of_geom[g[:, 1]], -1),
-                )
+                f = foot_of_pair[g[:, 0], g[:, 1]]
                 touching[f[f >= 0]] = True
             d.ctrl[act] = controller.step(k, d.qpos, d.qvel, touching)
         if assist is not None:

@@ -100,6 +100,15 @@ FORCE_MAX_BW = 5.0  # bound of a foot's normal force, body weights (numerics onl
 YAW_LEVER_FRACTION = 0.5
 
 
+def _as_selection(index) -> np.ndarray | slice:
+    """``index`` as a slice when it is a contiguous ascending run (numpy then makes views,
+    not copies), else as an index array."""
+    index = np.asarray(index, dtype=int)
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
 def _pd(task: str) -> tuple[float, float]:
     w = 2.0 * np.pi * BANDWIDTH_HZ[task]
     return w * w, 2.0 * w
@@ -365,8 +374,9 @@ class WbcController:
         nv, n = model.nv, robot.n_joints
         F, H = len(frames.sole), len(frames.hand)
         self.nv, self.n, self.F, self.H = nv, n, F, H
-        self.vi = np.asarray(robot.pin_v_index)
-        self.qi = np.asarray(robot.pin_q_index)
+        self.vi = _as_selection(robot.pin_v_index)  # joints' entries in v and q
+        self.qi = _as_selection(robot.pin_q_index)
+        self.vi_j = _as_selection(np.asarray(robot.pin_v_index) - 6)  # ... and in v[6:]
         self.a = sm.base_qpos  # MuJoCo's free joint
         tau_max = np.zeros(nv)
         tau_max[self.vi] = sm.torque_limit_nm
@@ -396,6 +406,7 @@ class WbcController:
         self.fz_row = r0 + per_foot * np.arange(F)
         self.A, self.b = np.zeros((6, nx)), np.zeros(6)
         self.neg_unit6 = -self.unit6  # the contact Jacobians enter A and C as -J_c^T
+        self.foot_cols = [slice(nv + 6 * f, nv + 6 * f + 6) for f in range(F)]
 
         # the cost: constant part (base orientation, posture, wrench regularisation) ...
         gains = {k: _pd(k) for k in BANDWIDTH_HZ}
@@ -406,7 +417,8 @@ class WbcController:
         self.w_base, self.w_post = WEIGHTS["base"], WEIGHTS["posture"]
         self.H_const = np.zeros((nx, nx))
         self.H_const[3:6, 3:6] += self.w_base * np.eye(3)
-        self.H_const[self.vi, self.vi] += self.w_post
+        joints_v = np.asarray(robot.pin_v_index)
+        self.H_const[joints_v, joints_v] += self.w_post  # the diagonal
         self.H_const[nv:, nv:] = WEIGHTS["wrench"] * np.eye(nw)
         # ... and the rows multiplied out per step: feet 6F, COM 3, angular momentum 3, hands 3H
         self.n_rows = 6 * F + 6 + 3 * H
@@ -417,6 +429,7 @@ class WbcController:
         self.wv[6 * F + 6 :] = np.sqrt(WEIGHTS["hand"])
         self.w_contact, self.w_foot = np.sqrt(WEIGHTS["contact"]), np.sqrt(WEIGHTS["foot"])
         self.Jw = np.zeros_like(self.Jv)
+        self.wv_col = self.wv[:, None]  # a view: the weights as a column
         self.wb, self.JwTJw = np.zeros(self.n_rows), np.zeros((nv, nv))
         self.Hq, self.g = self.H_const.copy(), np.zeros(nx)  # the wrench block is constant
         self.H_const_q = self.H_const[:nv, :nv].copy()
@@ -463,7 +476,7 @@ class WbcController:
         self.v_src[:6] = np.arange(vb, vb + 6)
         self.v_src[self.vi] = sm.dof_index
         self.gravity_force = self.mass * model.gravity.linear  # in computeAllTerms' dh_g
-        self.zero_force = pin.Force.Zero()
+        self.root_force = self.data.f[0]  # a reference into data (cleared every step)
         self.sole_pos, self.hand_pos = np.zeros((F, 3)), np.zeros((H, 3))
         self.sole_rot = np.zeros((F, 3, 3))
         self.R9 = np.zeros(9)
@@ -542,7 +555,7 @@ class WbcController:
         model, data = self.model, self.data
         # computeAllTerms adds the root's force into data.f[0] without clearing it first
         # (Pinocchio 4.1; a fresh Data starts at zero), and dh_g is read from it
-        data.f[0] = self.zero_force
+        self.root_force.setZero()
         self.pin.computeAllTerms(model, data, self.q, self.v)
         self.pin.updateFramePlacements(model, data)
         # computeAllTerms' joint accelerations are those at zero qdd (its RNEA pass): the
@@ -567,7 +580,7 @@ class WbcController:
         nj = self.nv - 6
         tau_v = self.C[:nj] @ x
         tau_v += self.h[6:]
-        return tau_v[self.vi - 6]  # Pinocchio v order -> config order
+        return tau_v[self.vi_j]  # Pinocchio v order -> config order
 
     def step(self, k: int, qpos: np.ndarray, qvel: np.ndarray, touching: np.ndarray) -> np.ndarray:
         """Joint torques (config order) for step ``k`` from the measured state and the
@@ -610,7 +623,7 @@ class WbcController:
             drift = pin.getFrameClassicalAcceleration(model, data, fid, self.LWA).vector
             # the foot's wrench (scaled) in the dynamics rows: -J_c^T w, J_c in the foot axes
             JcT = pin.getFrameJacobian(model, data, fid, self.LOCAL).T
-            cols = slice(nv + 6 * f, nv + 6 * f + 6)
+            cols = self.foot_cols[f]
             np.multiply(JcT[:6], self.neg_unit6, out=A[:, cols])
             np.multiply(JcT[6:], self.neg_unit6, out=C[:nj, cols])
             r = 6 * f
@@ -666,7 +679,7 @@ class WbcController:
             r += 3
 
         # cost: the rows above weighted, plus base orientation and posture (selections)
-        Jw = np.multiply(Jv, wv[:, None], out=self.Jw)
+        Jw = np.multiply(Jv, self.wv_col, out=self.Jw)
         Hq, g = self.Hq, self.g
         np.matmul(Jw.T, Jw, out=self.JwTJw)
         np.add(self.H_const_q, self.JwTJw, out=Hq[:nv, :nv])

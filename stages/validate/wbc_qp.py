@@ -9,9 +9,9 @@ wrenches. Solved, with the same optimum, as:
 
 1. a foot out of stance has the bounds ``0 <= f_z <= 0``, so its wrench is zero: its
    columns and rows are dropped;
-2. without the torque rows the accelerations have a closed form given the wrenches
-   (``H_qq`` Cholesky, the Schur complement of the six base rows), which leaves a QP over
-   the stance wrenches and their wrench rows (6 or 12 variables), solved by DAQP;
+2. without the torque rows the accelerations have a closed form given the wrenches (one
+   KKT solve with the six base rows, LAPACK), which leaves a QP over the stance wrenches
+   and their wrench rows (6 or 12 variables), solved by DAQP;
 3. a convex QP's relaxed optimum that satisfies the dropped rows is the optimum: if the
    torques are inside their limits that is the answer, else the whole QP (stance columns)
    goes to DAQP, warm-started with the last such solve's active set.
@@ -35,12 +35,14 @@ TORQUE_SLACK = 1e-9  # N m: a relaxed solution this close to a torque limit is i
 
 
 class Pattern(NamedTuple):
-    """Index sets of one stance pattern (which feet carry weight)."""
+    """Index sets of one stance pattern (which feet carry weight), and its KKT buffers."""
 
     wrench_cols: np.ndarray  # columns of the stance feet's wrenches in x
     wrench_rows: np.ndarray  # their wrench rows in C
     full_cols: np.ndarray  # accelerations and stance wrenches
     full_rows: np.ndarray  # torque rows and stance wrench rows
+    kkt: np.ndarray  # (nv + 6, nv + 6) [[H_qq, M_b^T], [M_b, 0]] (Fortran order: LAPACK's)
+    rhs: np.ndarray  # (nv + 6, 1 + ns) [[-g_q, 0], [b, A_w]]
 
 
 class WbcQp:
@@ -51,11 +53,11 @@ class WbcQp:
         import daqp
         from scipy.linalg import lapack
 
-        self.daqp, self.potrf, self.potrs = daqp.solve, lapack.dpotrf, lapack.dpotrs
+        self.daqp, self.sysv = daqp.solve, lapack.dsysv
         self.nv, self.F, self.per_foot = nv, F, rows_per_foot
         self.nj = nv - 6
         self.x = np.zeros(nv + 6 * F)
-        self.rhs = np.zeros((nv, 7))  # [M_b^T | g_q]: H_qq^-1 of both in one solve
+        self.excess = np.zeros(self.nj)
         self.patterns: dict[tuple[bool, ...], Pattern] = {}
         self.sense: dict[tuple[bool, ...], np.ndarray] = {}  # last full solve's active set
         self.used_full = False  # the last solve needed the torque rows
@@ -67,8 +69,9 @@ class WbcQp:
             cols = np.array([nv + 6 * f + i for f in feet for i in range(6)], dtype=int)
             rows = np.array([nj + per * f + i for f in feet for i in range(per)], dtype=int)
             self.patterns[stance] = Pattern(
-                cols, rows, np.r_[np.arange(nv), cols], np.r_[np.arange(nj), rows]
-            )
+                cols, rows, np.r_[np.arange(nv), cols], np.r_[np.arange(nj), rows],
+                np.zeros((nv + 6, nv + 6), order="F"), np.zeros((nv + 6, 1 + len(cols)), order="F"),
+            )  # fmt: skip
         return self.patterns[stance]
 
     def solve(self, H, g, A, b, C, l, u, stance: np.ndarray) -> np.ndarray | None:
@@ -79,46 +82,46 @@ class WbcQp:
         if not self.used_full:  # else a torque limit held at the last step: straight to 3.
             x = self._relaxed(H, g, A, b, C, l, u, pat)
             if x is not None:
-                tau, nj = C[: self.nj] @ x, self.nj
-                if np.all(tau <= u[:nj] + TORQUE_SLACK) and np.all(tau >= l[:nj] - TORQUE_SLACK):
-                    return x
+                return x
         return self._full(H, g, A, b, C, l, u, pat, key)
 
     def _relaxed(self, H, g, A, b, C, l, u, pat: Pattern) -> np.ndarray | None:
-        """Optimum without the torque rows: accelerations in closed form, wrenches by DAQP."""
-        nv = self.nv
-        U, info = self.potrf(H[:nv, :nv], lower=0, clean=0)
+        """Optimum without the torque rows, None when its torques leave their limits (or
+        DAQP fails). Given the stance wrenches ``w``, the accelerations and the base rows'
+        multipliers solve the KKT system ``K [qdd; lam] = [-g_q; b - A_w w]``: with
+        ``K^-1 [[-g_q, 0], [b, A_w]] = Y`` they are ``Y_0 - Y_w w``, and the cost left over
+        ``w`` has Hessian ``H_ww - A_w^T Y_w,lam`` and gradient ``A_w^T Y_0,lam``."""
+        nv, nj = self.nv, self.nj
+        cols, K, Y = pat.wrench_cols, pat.kkt, pat.rhs
+        K[:nv, :nv] = H[:nv, :nv]
+        K[nv:, :nv] = A[:, :nv]  # LAPACK reads the lower triangle
+        K[nv:, nv:] = 0.0
+        Aw = A[:, cols]
+        np.negative(g[:nv], out=Y[:nv, 0])
+        Y[:nv, 1:] = 0.0
+        Y[nv:, 0] = b
+        Y[nv:, 1:] = Aw
+        *_, info = self.sysv(K, Y, lower=1, overwrite_a=1, overwrite_b=1)
         if info:
             return None
-        rhs = self.rhs
-        rhs[:, :6] = A[:, :nv].T
-        rhs[:, 6] = g[:nv]
-        Z, _ = self.potrs(U, rhs, lower=0)  # H_qq^-1 [M_b^T | g_q]
-        Mb = A[:, :nv]
-        S = Mb @ Z[:, :6]  # Schur complement of the base rows
-        r = b + Mb @ Z[:, 6]  # qdd = -z + Z_b S^-1 (r - A_w w)
-        Aw = A[:, pat.wrench_cols]
-        Ls, info = self.potrf(S, lower=0, clean=0)
-        if info:
-            return None
-        P, _ = self.potrs(Ls, np.column_stack([Aw, r]), lower=0)  # S^-1 [A_w | r]
         x = self.x
         x[nv:] = 0.0
-        ns = len(pat.wrench_cols)
-        if ns:
-            Hw = Aw.T @ P[:, :ns]
-            Hw += H[pat.wrench_cols[:, None], pat.wrench_cols]
-            gw = Aw.T @ P[:, ns]
-            gw = -gw
-            Cw = C[pat.wrench_rows[:, None], pat.wrench_cols]
-            w, _, flag, _ = self.daqp(Hw, gw, Cw, u[pat.wrench_rows], l[pat.wrench_rows])
+        if len(cols):
+            Hw = H[cols[:, None], cols] - Aw.T @ Y[nv:, 1:]
+            gw = Aw.T @ Y[nv:, 0]
+            rows = pat.wrench_rows
+            w, _, flag, _ = self.daqp(Hw, gw, C[rows[:, None], cols], u[rows], l[rows])
             if flag != 1:
                 return None
-            x[pat.wrench_cols] = w
-            x[:nv] = Z[:, :6] @ (P[:, ns] - P[:, :ns] @ w)
+            x[:nv] = Y[:nv, 0] - Y[:nv, 1:] @ w
+            x[cols] = w
         else:
-            x[:nv] = Z[:, :6] @ P[:, 0]
-        x[:nv] -= Z[:, 6]
+            x[:nv] = Y[:nv, 0]
+        tau = C[:nj] @ x
+        if np.subtract(tau, u[:nj], out=self.excess).max() > TORQUE_SLACK:
+            return None
+        if np.subtract(l[:nj], tau, out=self.excess).max() > TORQUE_SLACK:
+            return None
         return x
 
     def _full(self, H, g, A, b, C, l, u, pat: Pattern, key) -> np.ndarray | None:

@@ -18,6 +18,10 @@ Same mapping, targets and contacts for every method, scored by the same metrics
   iterations, result; JSON ``--solvers-json``;
 * ``official``: the loong_retarget CSVs.
 
+``--self-collision`` solves the NLP of the shipped, stress and workers sections with
+``self_collision: true``, as the default pipeline's retarget stages do (mink and CCD are
+unchanged); write it to its own ``--json``.
+
     python benchmarks/retarget_bench.py                       # everything, both robots
     python benchmarks/retarget_bench.py --sections shipped --max-seconds 5 --robots unitree_g1
     python benchmarks/retarget_bench.py --sections official   # only the loong_retarget section
@@ -89,16 +93,19 @@ def nlp_row(res, robot, clip: str) -> dict:
     return row
 
 
-def run(robot_name: str, clip: str, motion, stress: bool = False) -> list[dict]:
+def run(
+    robot_name: str, clip: str, motion, stress: bool = False, self_collision: bool = False
+) -> list[dict]:
     from stages.retarget.metrics import trajectory_metrics
     from stages.retarget.mink_ik import retarget_mink
     from stages.retarget.solve import base_reference, retarget_nlp
     from stages.robot import load_robot
 
     robot = load_robot(robot_name)
-    res = retarget_nlp(motion, robot, 30.0)
+    res = retarget_nlp(motion, robot, 30.0, self_collision=self_collision)
     n = res.qpos.shape[0]
     nlp = nlp_row(res, robot, clip)
+    nlp["self_collision"] = self_collision
     q_ref, base = base_reference(robot, res.targets)
     lim = robot.limits
     margin = 0.1 * (lim.upper_rad - lim.lower_rad)
@@ -333,7 +340,7 @@ def solver_rows(robot_name: str, clip: str, motion, budget_cpu_s: float) -> list
     return rows
 
 
-def workers_rows_of(robot_name: str, clip: str, motion) -> list[dict]:
+def workers_rows_of(robot_name: str, clip: str, motion, self_collision: bool = False) -> list[dict]:
     """The NLP of one clip with ``workers`` 1 and 2: wall rate and rate per CPU-second
     (this process and its forked workers)."""
     from stages.retarget.solve import retarget_nlp
@@ -342,8 +349,9 @@ def workers_rows_of(robot_name: str, clip: str, motion) -> list[dict]:
     robot = load_robot(robot_name)
     rows = []
     for n in (1, 2):
-        row = nlp_row(retarget_nlp(motion, robot, 30.0, workers=n), robot, clip)
-        row.update(section="workers", workers=n)
+        res = retarget_nlp(motion, robot, 30.0, workers=n, self_collision=self_collision)
+        row = nlp_row(res, robot, clip)
+        row.update(section="workers", workers=n, self_collision=self_collision)
         rows.append(row)
     return rows
 
@@ -430,6 +438,9 @@ def main() -> None:
         default=20.0,
         help="section solvers: CPU seconds per solve before it is stopped",
     )
+    ap.add_argument("--self-collision", action="store_true",
+                    help="sections shipped, stress, workers: the NLP with self_collision: true "
+                    "(the default pipeline's retarget params)")  # fmt: skip
     ap.add_argument("--solvers-json", type=Path, default=ROOT / "benchmarks" / "retarget_solvers.json")  # fmt: skip
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "retarget_bench.json")
     ap.add_argument("--merge-solvers", nargs="+", type=Path, default=None,
@@ -461,7 +472,7 @@ def main() -> None:
             stress = {k: _cut(v, args.max_seconds) for k, v in stress.items()}
     for clip, motion in shipped.items() if "shipped" in args.sections else []:
         for robot in args.robots:
-            r = run(robot, clip, motion)
+            r = run(robot, clip, motion, self_collision=args.self_collision)
             rows += r
             print(f"{clip:12s} {robot:11s} " + "  ".join(
                 f"{x['method']}: {x['fps_solved']:.0f} fps err {x['keypoint_err_mean_m']*100:.1f} cm "
@@ -470,7 +481,7 @@ def main() -> None:
     stress_rows = []
     for clip, motion in stress.items() if "stress" in args.sections else []:
         for robot in args.robots:
-            r = run(robot, clip, motion, stress=True)
+            r = run(robot, clip, motion, stress=True, self_collision=args.self_collision)
             for x in r:
                 x["section"] = "stress"
             stress_rows += r
@@ -479,7 +490,7 @@ def main() -> None:
     workers_rows = []
     for clip in [c for c in LONG_CLIPS if c in stress] if "workers" in args.sections else []:
         for robot in args.robots:
-            workers_rows += workers_rows_of(robot, clip, stress[clip])
+            workers_rows += workers_rows_of(robot, clip, stress[clip], args.self_collision)
             print(f"workers {clip:22s} {robot:11s} " + "  ".join(
                 f"{x['workers']}: {x['fps_solved']:.0f} fps wall {x['fps_cpu']:.0f} cpu fps"
                 for x in workers_rows[-2:]), flush=True)  # fmt: skip
@@ -525,6 +536,7 @@ def main() -> None:
     if rows or stress_rows or workers_rows:
         args.json.write_text(json.dumps({"rows": rows, "stress": stress_rows, "workers": workers_rows,
                                          "seconds": time.perf_counter() - tic,
+                                         "self_collision": args.self_collision,
                                          "max_seconds": args.max_seconds}, indent=1, default=str))  # fmt: skip
         print(f"\nwrote {args.json}")
     if compare:

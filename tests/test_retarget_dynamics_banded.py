@@ -64,6 +64,10 @@ def test_zmp_rows_jacobian_and_meaning(window) -> None:
     bm, X, P = window
     w = len(X)
     support = np.ones((w, len(bm.point_foot)), bool)
+    support[2] = False
+    support[2, 2:4] = True  # the left heel edge alone: a segment
+    support[3] = False
+    support[3, 0] = True  # one toe point
     support[4] = bm.point_foot == 0  # left foot only
     support[5] = False  # flight
     win = type("Win", (), {"P": P, "support": support})()
@@ -72,12 +76,14 @@ def test_zmp_rows_jacobian_and_meaning(window) -> None:
     Pn = len(bm.point_foot)
     assert (rows.kind[4, Pn + 3 :] == EQUALITY).all()  # frame 5 in flight: f = 0
     assert (rows.kind[0, Pn + 3 :] == ABSENT).all() and rows.kind[0, Pn + 2] == INEQUALITY
+    assert (rows.kind[1, Pn : Pn + 2] == INEQUALITY).all()  # the segment's two ends
+    assert (rows.kind[2, Pn : Pn + 2] == EQUALITY).all()  # the ZMP on the point
     # an edge row is the ZMP's distance inside that edge times the vertical force
     zmp = point_mass_zmp(bm, X, P)[0]
     wr = needed_wrench(bm, X, P)
     S = wr.kin.soles[:, :, :2]
     nxt, has = hull_edges(S[1:-1], support[1:-1])
-    for r in (0, 2):
+    for r in (0, 3):
         for j in np.flatnonzero(has[r]):
             a, b = S[r + 1, j], S[r + 1, nxt[r, j]]
             e = (b - a) / np.linalg.norm(b - a)

@@ -82,6 +82,16 @@ class Options(NamedTuple):
     # Factorisations per step to settle the model's active set: a banded Cholesky is most
     # of an iteration's cost, and what one round misses the next step catches.
     active_rounds: int = 2
+    # The same with a dynamics family: its rows (ZMP inside the support polygon) move by
+    # whole centimetres per millimetre of acceleration, so a step activates many rows the
+    # model did not have; settling them here costs fewer factorisations than the steps a
+    # stale active set rejects (kinodynamic_bench: 116 -> 14 iterations on a goose step).
+    active_rounds_family: int = 4
+    # With extra families, first solve the window without them (the kinematic NLP: a
+    # narrower band, a few iterations) and start the full NLP from its solution, whose
+    # tracking is already settled: the dynamics rows then move the motion only where
+    # they must.
+    kinematic_start: bool = True
     step_tol: float = 1e-4  # rad or m: an inner step this small has converged
     max_iter: int = 80
     damping: float = 1e-3
@@ -481,26 +491,34 @@ def _add_family(
     G: np.ndarray, band: _Band, rows: Rows, mu: np.ndarray, act: np.ndarray, rho: float
 ) -> None:
     """The quadratic model of one extra family, in place: its equality rows, and its
-    inequality rows marked in ``act``; group r's block (a, b) couples frames r + a, r + b."""
-    n_groups, _, span, nx = rows.J.shape
+    inequality rows marked in ``act``; group r's block (a, b) couples frames r + a, r + b.
+    Only the rows in the model enter the curvature: each group's, packed to the most any
+    group has (a few of ``m``)."""
+    n_groups, m, span, nx = rows.J.shape
     if not n_groups:
         return
     eq = rows.kind == EQUALITY
     on_rows = eq | (act & (rows.kind == INEQUALITY))
     y = np.where(eq, mu + rho * rows.c, np.where(on_rows, rho * rows.c - mu, 0.0))
+    g = (y[:, None, :] @ rows.J.reshape(n_groups, m, span * nx))[:, 0]
     for a in range(span):
-        G[a : a + n_groups] += np.einsum("rm,rmn->rn", y, rows.J[:, :, a])
+        G[a : a + n_groups] += g[:, a * nx : (a + 1) * nx]
     on = np.flatnonzero(on_rows.any(axis=1))
     if not on.size:
         return
-    Ja = (rows.J[on] * on_rows[on][:, :, None, None]).reshape(len(on), -1, span * nx)
-    B = rho * (Ja.transpose(0, 2, 1) @ Ja)  # (groups, span nx, span nx)
+    k = int(on_rows[on].sum(axis=1).max())
+    pick = np.argsort(~on_rows[on], axis=1, kind="stable")[:, :k]  # rows in the model first
+    keep = np.take_along_axis(on_rows[on], pick, axis=1)
+    Ja = np.take_along_axis(rows.J[on].reshape(len(on), m, span * nx), pick[:, :, None], axis=1)
+    Ja *= np.sqrt(rho) * keep[:, :, None]
+    Jt = Ja.transpose(0, 2, 1)
     views = (band.diag_blocks, band.next_blocks, getattr(band, "second_blocks", None))
     for a in range(span):
         for b in range(a, span):
-            blk = B[:, a * nx : (a + 1) * nx, b * nx : (b + 1) * nx].transpose(0, 2, 1)
+            # [r, j, i] = entry (frame r + a, row i; frame r + b, column j)
+            blk = Jt[:, b * nx : (b + 1) * nx] @ Ja[:, :, a * nx : (a + 1) * nx]
             if b == a:
-                blk = blk * _lower_mask(nx)
+                blk *= _lower_mask(nx)
             views[b - a][on + a] += blk  # distinct frames: no repeated index
 
 
@@ -627,6 +645,7 @@ def solve_window(
     u = _half_width(nx, families)
     base, work = _Band(w, nx, u), _Band(w, nx, u)
     n_fact, converged, it = 0, False, 0
+    rounds = max(o.active_rounds, o.active_rounds_family) if families else o.active_rounds
     for it in range(1, o.max_iter + 1):  # noqa: B007 (reported after the loop)
         G0, scale = _base_system(ev, tm, pr, o, base)
         act0 = tuple(p > 0 for p in tm.pi) + tuple(
@@ -635,7 +654,7 @@ def solve_window(
         accepted = False
         for _ in range(4):
             dx, _, nf = _step(G0, base, work, scale, lam, tm, ev, mu, pr, o, act0,
-                              o.active_rounds, lin, families)  # fmt: skip
+                              rounds, lin, families)  # fmt: skip
             n_fact += nf
             if dx is None:
                 lam *= 10.0
@@ -749,9 +768,15 @@ class Banded:
     ) -> tuple[np.ndarray, Multipliers, WindowInfo]:
         """``effort`` multiplies the iteration limit (retries)."""
         o = self.options._replace(max_iter=self.options.max_iter * effort)
+        n_kinematic, s_kinematic = 0, 0.0
+        if self.families and o.kinematic_start:
+            kin = carry._replace(family=()) if carry is not None else None
+            X0, _, first = solve_window(self.fm, X0, win, o, kin)
+            n_kinematic, s_kinematic = first.iterations, first.seconds
         X, mu, info = solve_window(self.fm, X0, win, o, carry, self.families)
         status = CONVERGED if info.converged else STALLED if info.stalled else MAX_ITER
-        return X, mu, WindowInfo(status, info.iterations, info.seconds, status)
+        return X, mu, WindowInfo(status, n_kinematic + info.iterations, s_kinematic + info.seconds,
+                                 status)  # fmt: skip
 
     def carry_over(self, mu: Multipliers, offset: int, w: int) -> Multipliers:
         """The multipliers of a window starting ``offset`` frames later, ``w`` frames long."""

@@ -180,10 +180,11 @@ def solve_window(
     free = end - start - n_fixed - n_fixed_tail
     if status != CONVERGED and split and free >= 2 * MIN_RETRY_WINDOW:
         # Two windows: the first holds the leading frames, the second the first one's
-        # last frames (continuity) and the trailing ones.
+        # last frames (continuity) and the trailing ones; at least two, so that every
+        # acceleration (and a dynamics row, three frames) at the cut is in one window.
         names.append(RETRIES[2])
         x_out[start:end] = X0
-        mid, context = start + n_fixed + free // 2, max(n_fixed, 1)
+        mid, context = start + n_fixed + free // 2, max(n_fixed, 2)
         halves = ((start, mid, n_fixed, 0), (mid - context, end, context, n_fixed_tail))
         parts = [solve_window(pr, backend, x_out, a, b, k0, k1, None, warm, split=False)[1]
                  for a, b, k0, k1 in halves]  # fmt: skip

@@ -69,7 +69,12 @@ def hull_edges(S: np.ndarray, on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 class ZmpFamily:
     """``BandedFamily`` of ``dynamics: zmp`` (the module docstring), rows per interior frame:
-    P hull edges, 2 segment ends (or point equalities), ``f_z >= 0``, 3 flight rows."""
+    P hull edges, 2 segment ends (or point equalities), ``f_z >= 0``, 3 flight rows.
+
+    Every row is a function of the group's needed wrench (6 numbers) and its sole points
+    relative to ``o`` (2 P numbers, frame t): the rows' derivatives are taken in those
+    (``D``, (R, m, 6 + 2 P)) and turned into Jacobians in the frame variables by one
+    batched product with theirs."""
 
     span = 3
     key = "zmp_rows_m"
@@ -82,40 +87,45 @@ class ZmpFamily:
     def rows(self, X: np.ndarray, win: Any) -> Rows:
         w, nx = X.shape
         n, P = max(w - 2, 0), self.n_points
-        c, J = np.zeros((n, self.m)), np.zeros((n, self.m, 3, nx))
+        c, D = np.zeros((n, self.m)), np.zeros((n, self.m, 6 + 2 * P))
         kind = np.zeros((n, self.m), int)
         if not n:
-            return Rows(c, J, kind)
+            return Rows(c, np.zeros((n, self.m, 3, nx)), kind)
         wr = needed_wrench(self.dm.body, X, win.P)
         on = np.asarray(win.support[1:-1], bool)
         contact = on.any(axis=1)
         fl = ~contact  # flight: the contact force is zero
         per_frame = GRAVITY_M_S2 / self.dm.body.fps**2  # body weights -> COM m per frame^2
         c[fl, P + 3 :] = wr.w[fl, :3] * per_frame
-        J[fl, P + 3 :] = wr.J[fl, :3] * per_frame
+        D[fl, P + 3 :, :3] = np.eye(3) * per_frame
         kind[fl, P + 3 :] = EQUALITY
         c[contact, P + 2] = wr.w[contact, 2] * per_frame  # f_z >= 0
-        J[contact, P + 2] = wr.J[contact, 2] * per_frame
+        D[contact, P + 2, 2] = per_frame
         kind[contact, P + 2] = INEQUALITY
+        q = wr.kin.soles[1:-1, :, :2] - wr.origin[:, None, :2]  # (R, P, 2) from o
         if contact.any():
-            self._polygon_rows(wr, on, c, J, kind)
+            self._polygon_rows(wr, q, on, c, D, kind)
+        J = (D[..., :6] @ wr.J.reshape(n, 6, 3 * nx)).reshape(n, self.m, 3, nx)
+        Jq = wr.kin.J_soles[1:-1, :, :2].reshape(n, 2 * P, nx)  # in x(t)
+        J[:, :, 1] += D[..., 6:] @ Jq
         return Rows(c, J, kind)
 
     def _polygon_rows(
-        self, wr: Wrench, on: np.ndarray, c: np.ndarray, J: np.ndarray, kind: np.ndarray
+        self,
+        wr: Wrench,
+        q: np.ndarray,
+        on: np.ndarray,
+        c: np.ndarray,
+        D: np.ndarray,
+        kind: np.ndarray,
     ) -> None:
         """The hull-edge, segment-end and point rows of the frames in contact, in place."""
         P, lever = self.n_points, self.dm.body.lever_m
         n = len(on)
-        q = wr.kin.soles[1:-1, :, :2] - wr.origin[:, None, :2]  # (R, P, 2) from o
-        Jq = wr.kin.J_soles[1:-1, :, :2]  # (R, P, 2, nx) in x(t)
-        # N = f_z (zmp - o) = (-n_y, n_x) x lever, body weights x m
+        # N = f_z (zmp - o) = (-n_y, n_x) x lever, body weights x m; v_j = N - f_z q_j
         N = np.stack([-wr.w[:, 4], wr.w[:, 3]], axis=1) * lever  # (R, 2)
-        JN = np.stack([-wr.J[:, 4], wr.J[:, 3]], axis=1) * lever  # (R, 2, 3, nx)
-        fz, Jfz = wr.w[:, 2], wr.J[:, 2]  # (R,), (R, 3, nx)
-        V = N[:, None, :] - fz[:, None, None] * q  # (R, P, 2): v_j = N - f_z q_j
-        JV = JN[:, None] - Jfz[:, None, None] * q[:, :, :, None, None]  # (R, P, 2, 3, nx)
-        JV[:, :, :, 1] -= fz[:, None, None, None] * Jq
+        fz = wr.w[:, 2]
+        V = N[:, None, :] - fz[:, None, None] * q  # (R, P, 2)
         nxt, has = hull_edges(q, on)
         has &= on.any(axis=1)[:, None]
         both = has & np.take_along_axis(has, nxt, axis=1)
@@ -123,57 +133,74 @@ class ZmpFamily:
         for r in np.flatnonzero(both.any(axis=1)):
             flat[r] = bool((nxt[r, nxt[r]] == np.arange(P))[both[r]].any())
         single = on.any(axis=1) & ~has.any(axis=1)
-        area = has & ~flat[:, None]
-        r_i, j_i = np.nonzero(area)
-        k_i = nxt[r_i, j_i]
-        self._edge_rows(r_i, j_i, k_i, j_i, q, Jq, V, JV, c, J, kind)
+        r_i, j_i = np.nonzero(has & ~flat[:, None])
+        _edge_rows(r_i, j_i, nxt[r_i, j_i], j_i, q, V, fz, lever, c, D, kind)
         for r in np.flatnonzero(flat):  # a segment: both edges of its ends and the ends
             pts = np.flatnonzero(on[r])
             Q = q[r, pts]
             d = np.linalg.norm(Q[:, None] - Q[None], axis=-1)
             a, b = np.unravel_index(d.argmax(), d.shape)
             j0, j1 = pts[a], pts[b]
-            rr = np.array([r, r])
-            self._edge_rows(rr, np.array([j0, j1]), np.array([j1, j0]), np.array([j0, j1]),
-                            q, Jq, V, JV, c, J, kind)  # fmt: skip
+            ends = np.array([j0, j1])
+            _edge_rows(np.array([r, r]), ends, ends[::-1], ends, q, V, fz, lever, c, D, kind)
             e = q[r, j1] - q[r, j0]
             L = np.linalg.norm(e)
-            de = Jq[r, j1] - Jq[r, j0]  # (2, nx)
             for slot, j, sign in ((P, j0, 1.0), (P + 1, j1, -1.0)):
                 c[r, slot] = sign * V[r, j] @ e / L
-                J[r, slot] = sign * np.einsum("k,kan->an", e, JV[r, j]) / L
-                J[r, slot, 1] += sign * (V[r, j] @ de) / L - c[r, slot] * (e @ de) / L**2
+                dcdv = sign * e / L
+                dcde = sign * V[r, j] / L - c[r, slot] * e / L**2
+                D[r, slot, :6] = _d_wrench(dcdv[None], q[r, j][None], lever)[0]
+                D[r, slot, _q(j)] -= fz[r] * dcdv
+                D[r, slot, _q(j1)] += dcde
+                D[r, slot, _q(j0)] -= dcde
                 kind[r, slot] = INEQUALITY
         for r in np.flatnonzero(single):  # one point: the ZMP on it
             j = np.flatnonzero(on[r])[0]
             c[r, P : P + 2] = V[r, j]
-            J[r, P : P + 2] = JV[r, j]
+            D[r, P : P + 2, :6] = _d_wrench(np.eye(2), np.tile(q[r, j], (2, 1)), lever)
+            D[r, P : P + 2, _q(j)] = -fz[r] * np.eye(2)
             kind[r, P : P + 2] = EQUALITY
 
-    @staticmethod
-    def _edge_rows(
-        r: np.ndarray,
-        j: np.ndarray,
-        k: np.ndarray,
-        slot: np.ndarray,
-        q: np.ndarray,
-        Jq: np.ndarray,
-        V: np.ndarray,
-        JV: np.ndarray,
-        c: np.ndarray,
-        J: np.ndarray,
-        kind: np.ndarray,
-    ) -> None:
-        """Rows ``cross(e, v_j) / |e| >= 0`` of edges j -> k at frames r, in place."""
-        if not len(r):
-            return
-        e = q[r, k] - q[r, j]  # (n, 2)
-        L = np.linalg.norm(e, axis=1)
-        v, Jv = V[r, j], JV[r, j]  # (n, 2), (n, 2, 3, nx)
-        c[r, slot] = _cross2(e, v) / L
-        Jc = (e[:, 0, None, None] * Jv[:, 1] - e[:, 1, None, None] * Jv[:, 0]) / L[:, None, None]
-        de = Jq[r, k] - Jq[r, j]  # (n, 2, nx) in x(t)
-        Jc[:, 1] += (de[:, 0] * v[:, 1, None] - de[:, 1] * v[:, 0, None]) / L[:, None]
-        Jc[:, 1] -= (c[r, slot] / L**2)[:, None] * np.einsum("ik,ikn->in", e, de)
-        J[r, slot] = Jc
-        kind[r, slot] = INEQUALITY
+
+def _q(j: int) -> slice:
+    """Columns of sole point j's (x, y) in a row derivative ``D``."""
+    return slice(6 + 2 * j, 8 + 2 * j)
+
+
+def _d_wrench(dcdv: np.ndarray, qj: np.ndarray, lever: float) -> np.ndarray:
+    """(n, 6) derivative in the wrench of rows with derivative ``dcdv`` (n, 2) in
+    ``v_j = lever (-n_y, n_x) - f_z q_j`` (``qj`` (n, 2))."""
+    out = np.zeros((len(dcdv), 6))
+    out[:, 2] = -(dcdv * qj).sum(axis=1)
+    out[:, 3] = dcdv[:, 1] * lever
+    out[:, 4] = -dcdv[:, 0] * lever
+    return out
+
+
+def _edge_rows(
+    r: np.ndarray,
+    j: np.ndarray,
+    k: np.ndarray,
+    slot: np.ndarray,
+    q: np.ndarray,
+    V: np.ndarray,
+    fz: np.ndarray,
+    lever: float,
+    c: np.ndarray,
+    D: np.ndarray,
+    kind: np.ndarray,
+) -> None:
+    """Rows ``cross(e, v_j) / |e| >= 0`` of edges j -> k (j != k) at frames r, in place."""
+    if not len(r):
+        return
+    e = q[r, k] - q[r, j]  # (n, 2)
+    L = np.linalg.norm(e, axis=1)
+    v = V[r, j]
+    c[r, slot] = _cross2(e, v) / L
+    dcdv = np.stack([-e[:, 1], e[:, 0]], axis=1) / L[:, None]
+    dcde = np.stack([v[:, 1], -v[:, 0]], axis=1) / L[:, None] - (c[r, slot] / L**2)[:, None] * e
+    D[r, slot, :6] = _d_wrench(dcdv, q[r, j], lever)
+    cols = 6 + 2 * j[:, None] + np.arange(2)
+    D[r[:, None], slot[:, None], cols] = -fz[r, None] * dcdv - dcde
+    D[r[:, None], slot[:, None], 6 + 2 * k[:, None] + np.arange(2)] = dcde
+    kind[r, slot] = INEQUALITY

@@ -638,6 +638,10 @@ def solve_window(
         """The rows at a trial point X: the merit sees the distances there, not a model."""
         return lin if sc is None else sc.update(lin, X, pr.P, mu.self_collision)
 
+    def verified(lin: Linearisation, X: np.ndarray, mu: Multipliers) -> Linearisation:
+        """The rows at X where every pair is exact or bounded (``SelfCollisionModel.verify``)."""
+        return lin if sc is None else sc.verify(lin, X, pr.P, mu.self_collision)
+
     lin = linearise(X, mu)
     ev = _evaluate(fm, X, pr, families)
     tm = _terms(X, ev, pr, mu, o, lin, families)
@@ -703,7 +707,7 @@ def solve_window(
                     break
                 # Judged on exact distances; if they do not hold, the inner solve goes on
                 # with the fresh rows (its multipliers never saw them: no update).
-                lin = linearise(X, mu)
+                lin = verified(lin, X, mu)
                 tm = _terms(X, ev, pr, mu, o, lin, families)
                 if _satisfied(tm.violation, o, families):
                     converged = True

@@ -74,19 +74,24 @@ class Linearisation(NamedTuple):
     pa: np.ndarray  # (R, 3)
     pb: np.ndarray  # (R, 3)
     n: np.ndarray  # (R, 3)
-    x_exact: np.ndarray  # (R, n_joint) the joints when the narrow phase last ran on the row
+    # The second body's pose in the first body's frame when the narrow phase last ran on
+    # the row (``_relative``): how far the pair moved since bounds the change of d.
+    rel_R: np.ndarray  # (R, 3, 3)
+    rel_p: np.ndarray  # (R, 3)
     c_exact: np.ndarray  # (R,) c there
     X_exact: np.ndarray  # (W, nx) where the broad phase last ran on each frame
     # (W, n_pairs) a lower bound on d - detect there (0: unknown or near), from the narrow
     # phase's misses: such a pair need not run again until its bodies moved that much.
     slack: np.ndarray
+    body_R: np.ndarray  # (W, n_body, 3, 3) the bodies' orientations at X_exact
+    body_p: np.ndarray  # (W, n_body, 3) and positions
 
     @classmethod
     def empty(cls, X0: np.ndarray, n_pairs: int = 0) -> Linearisation:
-        z, z3 = np.zeros(0, int), np.zeros((0, 3))
+        z, z3, w = np.zeros(0, int), np.zeros((0, 3)), len(X0)
         return cls(X0, z, z, np.zeros(0), np.zeros((0, X0.shape[1])), z3, z3, z3,
-                   np.zeros((0, X0.shape[1] - 6)), np.zeros(0), X0,
-                   np.zeros((len(X0), n_pairs)))  # fmt: skip
+                   np.zeros((0, 3, 3)), z3, np.zeros(0), X0, np.zeros((w, n_pairs)),
+                   np.zeros((w, 0, 3, 3)), np.zeros((w, 0, 3)))  # fmt: skip
 
     def values(self, X: np.ndarray) -> np.ndarray:
         """(R,) linearised ``c`` at X."""
@@ -101,8 +106,8 @@ class Linearisation(NamedTuple):
         """The rows marked in ``keep``."""
         return self._replace(frame=self.frame[keep], pair=self.pair[keep], c0=self.c0[keep],
                              J=self.J[keep], pa=self.pa[keep], pb=self.pb[keep],
-                             n=self.n[keep], x_exact=self.x_exact[keep],
-                             c_exact=self.c_exact[keep])  # fmt: skip
+                             n=self.n[keep], rel_R=self.rel_R[keep],
+                             rel_p=self.rel_p[keep], c_exact=self.c_exact[keep])  # fmt: skip
 
 
 class _Kinematics(NamedTuple):
@@ -145,7 +150,8 @@ class SelfCollisionModel:
             rest[robot.joint_index(name)] = v
         X_rest = np.concatenate([[0.0, 0.0, 2.0, 0.0, 0.0, 0.0], rest])[None]
         kin = self._kinematics(X_rest, np.array([[1.0, 0, 0, 0]]))
-        self.lever = self._levers(kin)
+        # Each geom's bounding sphere in its body's frame (``_moved_by``).
+        self.sphere = m.geom_pos + np.einsum("gij,gj->gi", _geom_mats(m), self.centre)
         every = np.arange(self.n_pairs)
         # (1 m: or farther)
         self.rest_distance = self._narrow(
@@ -164,21 +170,22 @@ class SelfCollisionModel:
 
         return [pair_name(self.model, a, b) for a, b in self.pairs]
 
-    def _levers(self, kin: _Kinematics) -> np.ndarray:
-        """(n_pairs, n_joint) how far a unit turn of each config joint moves the pair's two
-        geoms relative to each other, m per rad (0 for a joint both bodies hang from, or
-        neither): the joint's distance to the geom it moves plus the geom's radius, at rest."""
-        hinge_of = {int(d): i for i, d in enumerate(self.hinge_dof)}
-        col = np.array([hinge_of[int(d)] for d in self.dof])  # config joint -> hinge
-        anc = self.ancestor[:, col]  # (n_body, n_joint)
-        out = np.zeros((self.n_pairs, len(col)))
-        C = kin.geom_pos[0] + np.einsum("gij,gj->gi", kin.geom_mat[0], self.centre)
-        for side in (0, 1):
-            g, b = self.pairs[:, side], self.body[:, side]
-            only = anc[b] & ~anc[self.body[:, 1 - side]]  # joints moving this side alone
-            arm = np.linalg.norm(C[g][:, None, :] - kin.anchor[0][col][None], axis=2)
-            out += only * (arm + self.radius[g][:, None])
-        return out
+    def _moved_by(self, k: np.ndarray, R0: np.ndarray, p0: np.ndarray, R1: np.ndarray,
+                  p1: np.ndarray) -> np.ndarray:  # fmt: skip
+        """(N,) how far, at most, any point of pair k's geoms moved relative to the other geom
+        when the second body's pose in the first body's frame went from (R0, p0) to (R1, p1),
+        m: ``|(R1 - R0) c + p1 - p0| + |R1 - R0| r`` for the bounding sphere (c, r) of the
+        second geom (or of the first, in the inverse poses, whichever is smaller; ``|R1 - R0|``
+        = 2 sin(angle / 2) = sqrt(3 - tr(R0^T R1))). A signed distance changes by at most
+        that (it is 1-Lipschitz in the points of either body)."""
+        turn = np.sqrt(np.maximum(3.0 - np.einsum("nij,nij->n", R0, R1), 0.0))
+        ga, gb = self.pairs[k, 0], self.pairs[k, 1]
+        cb, ca = self.sphere[gb], self.sphere[ga]
+        shift_b = np.einsum("nij,nj->ni", R1 - R0, cb) + p1 - p0
+        # the first geom in the second body's frame: R^T (c - p)
+        shift_a = (np.einsum("nji,nj->ni", R1, ca - p1) - np.einsum("nji,nj->ni", R0, ca - p0))
+        return np.minimum(np.linalg.norm(shift_b, axis=1) + turn * self.radius[gb],
+                          np.linalg.norm(shift_a, axis=1) + turn * self.radius[ga])  # fmt: skip
 
     def _kinematics(
         self, X: np.ndarray, P: np.ndarray, frames: np.ndarray | None = None
@@ -246,6 +253,13 @@ class SelfCollisionModel:
             pts[i] = ft
         return dist, pts
 
+    def _relative(self, kin: _Kinematics, t: np.ndarray, k: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """Pair k's second body's pose in its first body's frame, in kin frames t."""
+        ba, bb = self.body[k, 0], self.body[k, 1]
+        return _relative(kin.body_mat[t, ba], kin.body_pos[t, ba], kin.body_mat[t, bb],
+                         kin.body_pos[t, bb])  # fmt: skip
+
     def _found(self, X: np.ndarray, kin: _Kinematics, t: np.ndarray, k: np.ndarray,
                mu: np.ndarray | None, slack: np.ndarray) -> Linearisation:  # fmt: skip
         """Rows of the candidates (kin frame t, pair k) that the narrow phase finds within
@@ -266,10 +280,11 @@ class SelfCollisionModel:
         local = lambda R, v: np.einsum("rji,rj->ri", R, v)  # noqa: E731 (R^T v)
         frame = kin.frames[t]
         c = dist - self.clearance[k]
+        rel_R, rel_p = self._relative(kin, t, k)
         return Linearisation(X, frame, k, c, self._jacobian(X, kin, t, k, pa_w, pb_w, n),
                              local(Ra, pa_w - kin.body_pos[t, ba]),
                              local(Rb, pb_w - kin.body_pos[t, bb]), local(Ra, n),
-                             X[frame, 6:].copy(), c, X, slack)  # fmt: skip
+                             rel_R, rel_p, c, X, slack, kin.body_mat, kin.body_pos)  # fmt: skip
 
     def linearise(
         self, X: np.ndarray, P: np.ndarray, mu: np.ndarray | None = None
@@ -292,26 +307,35 @@ class SelfCollisionModel:
 
     def update(self, lin: Linearisation, X: np.ndarray, P: np.ndarray, mu: np.ndarray,
                move_tol: float = MOVE_TOL, track_tol: float = TRACK_TOL_M) -> Linearisation:  # fmt: skip
-        """The rows at X. A row whose two bodies moved relative to each other by less than
-        ``track_tol`` (bound from the joints between them, ``_levers``) since the narrow
-        phase last ran on it, or that cannot be active (no multiplier, and its clearance
-        there exceeds that bound), is carried with the bodies (``track``); the others run
-        the narrow phase again, and so do the new pairs of the frames whose variables moved
-        by more than ``move_tol`` since the broad phase last ran there."""
+        """The rows at X. A row whose two geoms moved relative to each other by less than
+        ``track_tol`` since the narrow phase last ran on it (``_moved_by``: from the two
+        bodies' relative pose then and now), or that cannot be active (no multiplier, and
+        its clearance there exceeds that motion), is carried with the bodies (``track``);
+        the others run the narrow phase again, and so do the new pairs of the frames whose
+        variables moved by more than ``move_tol`` since the broad phase last ran there
+        (but not the narrow phase's earlier misses that are still farther than the
+        detection range by more than their geoms moved since: ``slack``)."""
         X = X.copy()
         moved = np.abs(X - lin.X_exact).max(axis=1) > move_tol
-        drift = np.einsum("rj,rj->r", np.abs(X[lin.frame, 6:] - lin.x_exact), self.lever[lin.pair])
-        idle = (mu[lin.frame, lin.pair] <= 0) & (lin.c_exact > drift)
-        carried = (drift <= track_tol) | idle
         frames = np.union1d(np.flatnonzero(moved), lin.frame)
         if not frames.size:
             return lin._replace(X0=X)
         kin = self._kinematics(X, P, frames)
         at = np.searchsorted(frames, lin.frame)  # each row's kin frame
-        slack = lin.slack.copy()  # still lower bounds after the bodies' motion
-        slack[moved] -= np.abs(X[moved, 6:] - lin.X_exact[moved, 6:]) @ self.lever.T
-        np.maximum(slack, 0.0, out=slack)
-        t, k = self._broad_phase(kin, np.flatnonzero(moved[frames]))
+        drift = self._moved_by(lin.pair, lin.rel_R, lin.rel_p, *self._relative(kin, at, lin.pair))
+        idle = (mu[lin.frame, lin.pair] <= 0) & (lin.c_exact > drift)
+        carried = (drift <= track_tol) | idle
+        slack, body_R, body_p = lin.slack.copy(), lin.body_R.copy(), lin.body_p.copy()
+        mf = np.flatnonzero(moved)
+        mk = np.searchsorted(frames, mf)  # the moved frames' kin frames
+        i, k = np.nonzero(slack[mf] > 0)  # still lower bounds once their geoms' motion is off
+        if i.size:
+            f, ba, bb = mf[i], self.body[k, 0], self.body[k, 1]
+            before = _relative(body_R[f, ba], body_p[f, ba], body_R[f, bb], body_p[f, bb])
+            now = self._relative(kin, mk[i], k)
+            slack[f, k] = np.maximum(slack[f, k] - self._moved_by(k, *before, *now), 0.0)
+        body_R[mf], body_p[mf] = kin.body_mat[mk], kin.body_pos[mk]
+        t, k = self._broad_phase(kin, mk)
         far = slack[kin.frames[t], k] > 0  # the narrow phase's misses that cannot be near
         t, k = self._with_forced(t[~far], k[~far], kin, np.where(moved[:, None], mu, 0.0))
         key = t * self.n_pairs + k
@@ -328,8 +352,19 @@ class SelfCollisionModel:
         cat = lambda a, b: np.concatenate([a, b])[order]  # noqa: E731
         return Linearisation(X, frame[order], cat(old.pair, new.pair), cat(old.c0, new.c0),
                              cat(old.J, new.J), cat(old.pa, new.pa), cat(old.pb, new.pb),
-                             cat(old.n, new.n), cat(old.x_exact, new.x_exact),
-                             cat(old.c_exact, new.c_exact), X_exact, slack)  # fmt: skip
+                             cat(old.n, new.n), cat(old.rel_R, new.rel_R),
+                             cat(old.rel_p, new.rel_p), cat(old.c_exact, new.c_exact),
+                             X_exact, slack, body_R, body_p)  # fmt: skip
+
+    def verify(self, lin: Linearisation, X: np.ndarray, P: np.ndarray, mu: np.ndarray
+               ) -> Linearisation:  # fmt: skip
+        """The rows at X with nothing left to a model: every pair with a multiplier, every
+        row that moved and could be within its clearance, and every candidate of a frame
+        that moved without a lower bound on its distance (``slack``) runs the narrow
+        phase; what is carried is bounded there by its exact distance minus how far its
+        geoms moved since. What a solver's convergence test reads (instead of a fresh
+        ``linearise``, which runs the narrow phase on every candidate again)."""
+        return self.update(lin, X, P, mu, move_tol=0.0, track_tol=0.0)
 
     def track(self, lin: Linearisation, X: np.ndarray, P: np.ndarray) -> Linearisation:
         """The rows of ``lin`` re-evaluated at X with their witness points carried by the
@@ -403,6 +438,22 @@ def _ancestor_joints(m: Any, hinge: np.ndarray) -> np.ndarray:
                     out[b, col[j]] = True
             a = m.body_parentid[a]
     return out
+
+
+def _relative(Ra: np.ndarray, pa: np.ndarray, Rb: np.ndarray, pb: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Poses (Rb, pb) in the frames (Ra, pa): ``Ra^T Rb``, ``Ra^T (pb - pa)``."""
+    return np.einsum("nji,njk->nik", Ra, Rb), np.einsum("nji,nj->ni", Ra, pb - pa)
+
+
+def _geom_mats(m: Any) -> np.ndarray:
+    """(n_geom, 3, 3) each geom's orientation in its body's frame."""
+    import mujoco
+
+    out = np.empty((m.ngeom, 9))
+    for g in range(m.ngeom):
+        mujoco.mju_quat2Mat(out[g], m.geom_quat[g])
+    return out.reshape(-1, 3, 3)
 
 
 def base_quaternion(q_ref: np.ndarray, w: np.ndarray) -> np.ndarray:

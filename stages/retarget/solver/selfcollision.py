@@ -40,9 +40,6 @@ DETECT_BUFFER_M = 0.03
 #: A frame whose variables moved by more than this (m or rad) since the narrow phase last
 #: ran on it is run again; below, its rows are carried with the bodies (``track``).
 MOVE_TOL = 1e-2
-#: A row whose two bodies moved relative to each other by at most this bound (m) since the
-#: narrow phase ran on it is carried with the bodies instead (second-order error).
-TRACK_TOL_M = 1e-2
 #: The narrow phase measures a miss up to this far beyond the detection range, m (``slack``).
 SLACK_RANGE_M = 0.05
 #: The backends that take the family.
@@ -215,23 +212,25 @@ class SelfCollisionModel:
             out.body_mat[i] = d.xmat.reshape(nb, 3, 3)
         return out
 
-    def _broad_phase(self, kin: _Kinematics, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _broad_phase(self, kin: _Kinematics, sel: np.ndarray, reach: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
         """(kin frame, pair) candidates among the kin frames ``sel``: bounding spheres, then
         the boxes' face axes (a lower bound on the distance of two oriented boxes), within
-        the pair's detection range."""
+        ``reach`` (per pair; default the detection range)."""
+        reach = self.detect if reach is None else reach
         a, b = self.pairs[:, 0], self.pairs[:, 1]
-        C = kin.geom_pos[sel] + np.einsum("tgij,gj->tgi", kin.geom_mat[sel], self.centre)
+        C = kin.geom_pos[sel] + (kin.geom_mat[sel] @ self.centre[:, :, None])[..., 0]
         gap = np.linalg.norm(C[:, a] - C[:, b], axis=2) - self.radius[a] - self.radius[b]
-        i, k = np.nonzero(gap < self.detect)
+        i, k = np.nonzero(gap < reach)
         t = sel[i]
         ga, gb = a[k], b[k]
         Ra, Rb = kin.geom_mat[t, ga], kin.geom_mat[t, gb]
         ha, hb = self.half[ga], self.half[gb]
-        Rab = np.abs(np.einsum("nji,njk->nik", Ra, Rb))  # |Ra^T Rb|
+        Rab = np.abs(Ra.transpose(0, 2, 1) @ Rb)  # |Ra^T Rb|
         d_ab = C[i, gb] - C[i, ga]
-        in_a = np.abs(np.einsum("nji,nj->ni", Ra, d_ab)) - ha - np.einsum("nij,nj->ni", Rab, hb)
-        in_b = np.abs(np.einsum("nji,nj->ni", Rb, d_ab)) - hb - np.einsum("nji,nj->ni", Rab, ha)
-        keep = np.maximum(in_a.max(axis=1), in_b.max(axis=1)) < self.detect[k]
+        in_a = np.abs((d_ab[:, None] @ Ra)[:, 0]) - ha - (Rab @ hb[:, :, None])[..., 0]
+        in_b = np.abs((d_ab[:, None] @ Rb)[:, 0]) - hb - (ha[:, None] @ Rab)[:, 0]
+        keep = np.maximum(in_a.max(axis=1), in_b.max(axis=1)) < reach[k]
         return t[keep], k[keep]
 
     def _narrow(self, kin: _Kinematics, t: np.ndarray, k: np.ndarray,
@@ -306,15 +305,18 @@ class SelfCollisionModel:
         return np.divmod(both, self.n_pairs)
 
     def update(self, lin: Linearisation, X: np.ndarray, P: np.ndarray, mu: np.ndarray,
-               move_tol: float = MOVE_TOL, track_tol: float = TRACK_TOL_M) -> Linearisation:  # fmt: skip
-        """The rows at X. A row whose two geoms moved relative to each other by less than
-        ``track_tol`` since the narrow phase last ran on it (``_moved_by``: from the two
-        bodies' relative pose then and now), or that cannot be active (no multiplier, and
-        its clearance there exceeds that motion), is carried with the bodies (``track``);
-        the others run the narrow phase again, and so do the new pairs of the frames whose
-        variables moved by more than ``move_tol`` since the broad phase last ran there
-        (but not the narrow phase's earlier misses that are still farther than the
-        detection range by more than their geoms moved since: ``slack``)."""
+               move_tol: float = MOVE_TOL) -> Linearisation:  # fmt: skip
+        """The rows at X. A row that cannot be active there (no multiplier, and its exact
+        clearance when the narrow phase last ran on it exceeds how far its two geoms have
+        moved relative to each other since: ``_moved_by``, from the two bodies' relative
+        pose then and now), or whose geoms have not moved, is carried with the bodies
+        (``track``); the others run the narrow phase again (a row that can be active is
+        always exact: carried rows drift from the exact distance by a few mm over a cm of
+        motion, and a solver converging on them failed its exact test again and again), and
+        so do the new pairs of the frames whose variables moved by more than ``move_tol``
+        since the broad phase last ran there (but not the narrow phase's earlier misses that
+        are still farther than the detection range by more than their geoms moved since:
+        ``slack``)."""
         X = X.copy()
         moved = np.abs(X - lin.X_exact).max(axis=1) > move_tol
         frames = np.union1d(np.flatnonzero(moved), lin.frame)
@@ -324,7 +326,7 @@ class SelfCollisionModel:
         at = np.searchsorted(frames, lin.frame)  # each row's kin frame
         drift = self._moved_by(lin.pair, lin.rel_R, lin.rel_p, *self._relative(kin, at, lin.pair))
         idle = (mu[lin.frame, lin.pair] <= 0) & (lin.c_exact > drift)
-        carried = (drift <= track_tol) | idle
+        carried = (drift <= 0.0) | idle
         slack, body_R, body_p = lin.slack.copy(), lin.body_R.copy(), lin.body_p.copy()
         mf = np.flatnonzero(moved)
         mk = np.searchsorted(frames, mf)  # the moved frames' kin frames
@@ -364,7 +366,7 @@ class SelfCollisionModel:
         phase; what is carried is bounded there by its exact distance minus how far its
         geoms moved since. What a solver's convergence test reads (instead of a fresh
         ``linearise``, which runs the narrow phase on every candidate again)."""
-        return self.update(lin, X, P, mu, move_tol=0.0, track_tol=0.0)
+        return self.update(lin, X, P, mu, move_tol=0.0)
 
     def track(self, lin: Linearisation, X: np.ndarray, P: np.ndarray) -> Linearisation:
         """The rows of ``lin`` re-evaluated at X with their witness points carried by the
@@ -419,10 +421,10 @@ class SelfCollisionModel:
     def violation(self, X: np.ndarray, P: np.ndarray) -> np.ndarray:
         """(W,) exact clearance violation per frame, max over pairs of ``clearance - d``, >= 0."""
         kin = self._kinematics(X, P)
-        t, k = self._broad_phase(kin, np.arange(len(X)))
-        dist, _ = self._narrow(kin, t, k, self.detect[k])
+        t, k = self._broad_phase(kin, np.arange(len(X)), self.clearance)
+        dist, _ = self._narrow(kin, t, k, self.clearance[k])
         out = np.zeros(len(X))
-        np.maximum.at(out, t, np.where(dist < self.detect[k], self.clearance[k] - dist, 0.0))
+        np.maximum.at(out, t, np.maximum(self.clearance[k] - dist, 0.0))
         return out
 
 
@@ -443,7 +445,7 @@ def _ancestor_joints(m: Any, hinge: np.ndarray) -> np.ndarray:
 def _relative(Ra: np.ndarray, pa: np.ndarray, Rb: np.ndarray, pb: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Poses (Rb, pb) in the frames (Ra, pa): ``Ra^T Rb``, ``Ra^T (pb - pa)``."""
-    return np.einsum("nji,njk->nik", Ra, Rb), np.einsum("nji,nj->ni", Ra, pb - pa)
+    return Ra.transpose(0, 2, 1) @ Rb, ((pb - pa)[:, None] @ Ra)[:, 0]
 
 
 def _geom_mats(m: Any) -> np.ndarray:

@@ -3,6 +3,8 @@
     python benchmarks/selfcollision_bench.py                        # every shipped clip, both robots
     python benchmarks/selfcollision_bench.py --robots unitree_g1 --clips 131_03 --no-validate
     python benchmarks/selfcollision_bench.py --merge a.json b.json   # one table of earlier runs
+    python benchmarks/selfcollision_bench.py --stress --no-validate  # the stress set instead
+    python benchmarks/selfcollision_bench.py --clips 131_01 --workers 2  # also on, workers 2
 
 Per clip and robot, in one run and one process: the ``retarget`` stage (default params, the
 banded solver) with ``self_collision: false`` and ``true`` on the same ingest, each output
@@ -13,7 +15,10 @@ run; window iterations; ``self_collision_frames_pct`` and the deepest overlap (M
 kinematic playback); the validate stage's ``self_collision_pct`` (simulated) and whether it
 fell; keypoint error and limb-direction error (the family's cost in tracking); the hard
 constraints (converged, ``max_violation`` of ground / velocity / self-collision, velocity
-violations, frames under the floor). JSON: ``benchmarks/selfcollision_bench.json``.
+violations, frames under the floor). ``--stress``: the clips of the stress set
+(``benchmarks/stress_set.py``) instead of the shipped ones. ``--workers N``: a third run per
+clip, the family on with ``workers: N``, and its mean and largest joint difference to the
+one-process run (rad). JSON: ``benchmarks/selfcollision_bench.json``.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+import numpy as np  # noqa: E402
 from retarget_bench import CLIPS, load_clip  # noqa: E402
 
 
@@ -42,7 +48,8 @@ def run_stage(stage, item_dir: Path, out: Path, **params) -> dict:  # noqa: ANN0
     return json.loads((out / "metrics.json").read_text())
 
 
-def run(robot: str, clip: str, motion, validate: bool, tmp: Path) -> list[dict]:  # noqa: ANN001
+def run(robot: str, clip: str, motion, validate: bool, tmp: Path,  # noqa: ANN001
+        workers: int = 1) -> list[dict]:  # fmt: skip
     from stages.motion import save_motion
     from stages.retarget.stage import RetargetStage
     from stages.validate.stage import ValidateStage
@@ -51,13 +58,16 @@ def run(robot: str, clip: str, motion, validate: bool, tmp: Path) -> list[dict]:
     if not src.exists():
         save_motion(motion, src)
     rows = []
-    for on in (False, True):
-        tag = f"{robot}_{clip}_{'on' if on else 'off'}"
-        m = run_stage(RetargetStage, src, tmp / tag, robot=robot, self_collision=on)
+    runs = [(False, 1), (True, 1)] + ([(True, workers)] if workers > 1 else [])
+    for on, n_workers in runs:
+        tag = f"{robot}_{clip}_{'on' if on else 'off'}_{n_workers}"
+        m = run_stage(RetargetStage, src, tmp / tag, robot=robot, self_collision=on,
+                      workers=n_workers)  # fmt: skip
         v = (run_stage(ValidateStage, tmp / tag, tmp / f"{tag}_validate", mode="free",
                        controller="wbc", plots=False) if validate else {})  # fmt: skip
         rows.append({
-            "clip": clip, "robot": robot, "self_collision": on, "frames": m["frames"],
+            "clip": clip, "robot": robot, "self_collision": on, "workers": n_workers,
+            "frames": m["frames"],
             "fps_cpu": m["frames"] / m["seconds"]["cpu"], "iterations": m["solver_iterations"],
             "converged": m["converged"], "max_violation": m["max_violation"],
             "self_collision_frames_pct": m["self_collision_frames_pct"],
@@ -72,8 +82,41 @@ def run(robot: str, clip: str, motion, validate: bool, tmp: Path) -> list[dict]:
             "velocity_violations": m["velocity_violations"],
             "penetration_frames_pct": m["penetration_frames_pct"],
         })  # fmt: skip
-    rows[1]["fps_ratio_to_off"] = rows[1]["fps_cpu"] / rows[0]["fps_cpu"]
+    for r in rows[1:]:
+        r["fps_ratio_to_off"] = r["fps_cpu"] / rows[0]["fps_cpu"]
+    if workers > 1:
+        one, more = (_joints(tmp / f"{robot}_{clip}_on_{n}") for n in (1, workers))
+        rows[2]["joint_diff_to_one_worker_rad"] = {
+            "mean": float(np.abs(more - one).mean()), "max": float(np.abs(more - one).max())}
     return rows
+
+
+def _joints(out: Path) -> np.ndarray:
+    """(T, n) joint angles of a retarget output folder, rad."""
+    from stages.trajectory import load_trajectory
+
+    return load_trajectory(out).qpos[:, 7:]
+
+
+def _clips(stress: bool, names: list[str] | None, max_seconds: float | None) -> dict:
+    """name -> motion: the shipped clips or the stress set, ``names`` of them, cut."""
+    if stress:
+        from stress_set import stress_set
+
+        every = stress_set(load_clip)
+    else:
+        every = dict.fromkeys(CLIPS)
+    unknown = sorted(set(names or ()) - set(every))
+    if unknown:
+        sys.exit(f"error: --clips: unknown {', '.join(unknown)}; one of {', '.join(every)}")
+    out = {}
+    for name in names or list(every):
+        m = every[name] if stress else load_clip(name, None)
+        if max_seconds:
+            n = int(max_seconds * m.fps) + 1
+            m = m.replace(root_pos=m.root_pos[:n], rotations=m.rotations[:n])
+        out[name] = m
+    return out
 
 
 def table(rows: list[dict]) -> str:
@@ -85,7 +128,10 @@ def table(rows: list[dict]) -> str:
         mv = r["max_violation"]
         vs = r["validate_self_collision_pct"]
         out.append("| " + " | ".join([
-            r["clip"], r["robot"], "on" if r["self_collision"] else "off", str(r["frames"]),
+            r["clip"], r["robot"],
+            ("on" if r["self_collision"] else "off") + (f", workers {r['workers']}"
+                                                        if r.get("workers", 1) > 1 else ""),
+            str(r["frames"]),
             f"{r['fps_cpu']:.0f}", f"{r['fps_ratio_to_off']:.2f}" if "fps_ratio_to_off" in r else "",
             str(r["iterations"]), str(r["converged"]), f"{r['self_collision_frames_pct']:.1f}",
             f"{1e3 * r['self_collision_depth_max_m']:.1f}", "-" if vs is None else f"{vs:.1f}",
@@ -100,7 +146,11 @@ def table(rows: list[dict]) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=["qinglong", "unitree_g1"])
-    ap.add_argument("--clips", nargs="+", default=list(CLIPS), choices=list(CLIPS))
+    ap.add_argument("--clips", nargs="+", default=None,
+                    help="names among the shipped clips (default all) or, with --stress, the stress set's")
+    ap.add_argument("--stress", action="store_true", help="the stress set instead of the shipped clips")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="> 1: also the family on with this many workers, and its difference to one")
     ap.add_argument("--max-seconds", type=float, default=None)
     ap.add_argument("--no-validate", dest="validate", action="store_false")
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "selfcollision_bench.json")
@@ -117,14 +167,15 @@ def main() -> int:
         for path in args.merge:
             rows += json.loads(path.read_text())
     else:
+        clips = _clips(args.stress, args.clips, args.max_seconds)
         with tempfile.TemporaryDirectory() as tmp:
-            for clip in args.clips:
-                motion = load_clip(clip, args.max_seconds)
+            for clip, motion in clips.items():
                 for robot in args.robots:
-                    rows += run(robot, clip, motion, args.validate, Path(tmp))
-                    print("\n".join(table(rows[-2:]).splitlines()[-2:]), flush=True)
+                    new = run(robot, clip, motion, args.validate, Path(tmp), args.workers)
+                    rows += new
+                    print("\n".join(table(new).splitlines()[2:]), flush=True)
     print("\n" + table(rows))
-    on = [r for r in rows if r["self_collision"]]
+    on = [r for r in rows if r["self_collision"] and r.get("workers", 1) == 1]
     ratios = sorted(r["fps_ratio_to_off"] for r in on)
     print(
         f"self_collision_frames_pct == 0: {sum(r['self_collision_frames_pct'] == 0 for r in on)} of {len(on)}"
@@ -135,6 +186,11 @@ def main() -> int:
               f"{sum(r['validate_self_collision_pct'] < 5 for r in checked)} of {len(checked)}")  # fmt: skip
     print(f"converged: {sum(r['converged'] for r in on)} of {len(on)}; cpu fps ratio on / off: "
           f"median {ratios[len(ratios) // 2]:.2f}, range {ratios[0]:.2f}-{ratios[-1]:.2f}")  # fmt: skip
+    for r in rows:
+        if "joint_diff_to_one_worker_rad" in r:
+            d = r["joint_diff_to_one_worker_rad"]
+            print(f"{r['clip']} {r['robot']} workers {r['workers']} vs 1 (family on): joint "
+                  f"difference mean {d['mean']:.4f} rad, max {d['max']:.3f} rad")
     args.json.write_text(json.dumps(rows, indent=1, default=float) + "\n")
     print(f"wrote {args.json}")
     return 0

@@ -15,6 +15,8 @@ from stages.ingest.stage import IngestStage
 from stages.motion import Motion, load_motion, quat
 from stages.retarget.solver.selfcollision import (
     DETECT_BUFFER_M,
+    NEAR_CHAIN_CLEARANCE_M,
+    NEAR_CHAIN_JOINTS,
     base_quaternion,
     self_collision_model,
 )
@@ -101,15 +103,89 @@ def test_mesh_pairs_jacobian_and_tracking(robot_name: str) -> None:
     assert np.median(np.abs(moved.c0 - exact)) <= np.median(np.abs(linear - exact)) + 1e-9
 
 
+def _joints_between(m, a: int, b: int) -> int:  # noqa: ANN001
+    """Hinge joints on the tree path between bodies a and b (walked up to their common
+    ancestor): what moves one of them and not the other."""
+    up = lambda x: [x] + (up(int(m.body_parentid[x])) if x else [])  # noqa: E731
+    pa, pb = up(a), up(b)
+    common = next(x for x in pa if x in pb)
+    path = pa[: pa.index(common)] + pb[: pb.index(common)]
+    return sum(int(m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE)
+               for x in path for j in range(m.body_jntadr[x], m.body_jntadr[x] + m.body_jntnum[x]))  # fmt: skip
+
+
 def test_clearance_is_half_the_rest_distance_for_pairs_near_at_rest() -> None:
     """Pairs nearer than twice the margin at rest are held to half their rest distance
-    (never pushed apart from the rest pose); the detection range adds the buffer."""
+    (never pushed apart from the rest pose), pairs at most two joints apart (G1's pelvis
+    and hip-roll links) to 5 mm at most; the detection range adds the buffer."""
     robot = load_robot("unitree_g1")
     sc = self_collision_model(robot, 0.01)
-    np.testing.assert_allclose(sc.clearance, np.minimum(0.01, sc.rest_distance / 2))
+    m = sc.model
+    near = np.array([_joints_between(m, *sc.body[k]) <= NEAR_CHAIN_JOINTS for k in range(sc.n_pairs)])
+    names = sc.pair_names()
+    assert near[names.index("pelvis|right_hip_roll_link")]
+    assert not near[names.index("left_shoulder_yaw_link|torso_link")]  # three joints apart
+    cap = np.where(near, NEAR_CHAIN_CLEARANCE_M, np.inf)
+    np.testing.assert_allclose(sc.clearance, np.minimum(np.minimum(0.01, sc.rest_distance / 2), cap))
     assert (sc.rest_distance > 0).all()  # the rest pose is free of self-contact
     assert (sc.clearance < 0.01).any()  # G1's wrist links are 9.5 mm apart at rest
     np.testing.assert_allclose(sc.detect, sc.clearance + DETECT_BUFFER_M)
+
+
+@pytest.mark.parametrize("robot_name", ["qinglong", "unitree_g1"])
+def test_relative_motion_bounds_the_change_of_distance(robot_name: str) -> None:
+    """``_moved_by`` (how far a pair's geoms moved relative to each other, from the two
+    bodies' relative poses) bounds the change of MuJoCo's distance of every candidate pair
+    under random joint changes of up to 0.3 rad, and is not loose by orders of magnitude."""
+    robot = load_robot(robot_name)
+    sc = self_collision_model(robot, 0.01)
+    rng = np.random.default_rng(2)
+    lo, hi = robot.limits.lower_rad, robot.limits.upper_rad
+    every = np.arange(sc.n_pairs)
+    ratios = []
+    for _ in range(4):
+        q0 = np.clip(robot.rest_pose + rng.normal(0.0, 0.3, robot.n_joints), lo, hi)
+        q1 = np.clip(q0 + rng.uniform(-0.3, 0.3, robot.n_joints), lo, hi)
+        x0, q_ref = _frame(robot, rng, q0)
+        x1 = np.concatenate([x0[:6] + rng.normal(0.0, 0.1, 6), q1])  # the base moves too
+        k0 = sc._kinematics(x0[None], q_ref[None])
+        k1 = sc._kinematics(x1[None], q_ref[None])
+        zero = np.zeros(sc.n_pairs, int)
+        bound = sc._moved_by(every, *sc._relative(k0, zero, every), *sc._relative(k1, zero, every))
+        d0 = np.array([_distance(sc, x0, q_ref, k) for k in every])
+        d1 = np.array([_distance(sc, x1, q_ref, k) for k in every])
+        near = np.minimum(d0, d1) < 0.5  # mj_geomDistance stops at 1 m
+        assert (np.abs(d1 - d0)[near] <= bound[near] + 1e-9).all()
+        moving = near & (bound > 1e-3)
+        ratios += list(np.abs(d1 - d0)[moving] / bound[moving])
+    assert np.median(ratios) > 0.05
+
+
+def test_verified_rows_give_the_exact_violation() -> None:
+    """After rows are moved to a perturbed pose (``update``: some carried, some re-run),
+    ``verify`` leaves every pair within its clearance as an exact row: the per-frame
+    violation the rows show is MuJoCo's own (``violation``: a fresh narrow phase)."""
+    robot = load_robot("unitree_g1")
+    sc = self_collision_model(robot, 0.01)
+    rng = np.random.default_rng(3)
+    lo, hi = robot.limits.lower_rad, robot.limits.upper_rad
+    Q = np.clip(robot.rest_pose + rng.normal(0.0, 0.25, (6, robot.n_joints)), lo, hi)
+    frames = [_frame(robot, rng, q) for q in Q]
+    X = np.stack([f[0] for f in frames])
+    P = np.stack([f[1] for f in frames])
+    mu = np.zeros((len(X), sc.n_pairs))
+    lin = sc.linearise(X, P, mu)
+    X1 = X.copy()
+    X1[:, 6:] = np.clip(X[:, 6:] + rng.uniform(-0.02, 0.02, Q.shape), lo, hi)
+    lin = sc.update(lin, X1, P, mu)
+    X2 = X1.copy()
+    X2[:, 6:] = np.clip(X1[:, 6:] + rng.uniform(-0.02, 0.02, Q.shape), lo, hi)
+    ver = sc.verify(sc.update(lin, X2, P, mu), X2, P, mu)
+    shown = np.zeros(len(X))
+    np.maximum.at(shown, ver.frame, np.maximum(-ver.c0, 0.0))
+    exact = sc.violation(X2, P)
+    assert exact.max() > 0.005  # the arms hang into the body here
+    np.testing.assert_allclose(shown, exact, atol=1e-9)
 
 
 @pytest.fixture(scope="module")

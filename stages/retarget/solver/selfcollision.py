@@ -42,6 +42,16 @@ DETECT_BUFFER_M = 0.03
 MOVE_TOL = 1e-2
 #: The narrow phase measures a miss up to this far beyond the detection range, m (``slack``).
 SLACK_RANGE_M = 0.05
+#: A row whose two geoms moved relative to each other by at most this (m, ``_moved_by``)
+#: since the narrow phase ran on it is carried with the bodies instead (second-order
+#: error). Not 0: re-running the narrow phase on every near row at every trial point made
+#: the rows jump between witness features and the solver thrash (Qinglong 86_01's second
+#: window: 353 iterations against 38).
+TRACK_TOL_M = 1e-2
+#: Pairs whose bodies are at most this many joints apart in the tree (like parent and
+#: child, which MuJoCo does not pair at all) are held to ``NEAR_CHAIN_CLEARANCE_M`` at most.
+NEAR_CHAIN_JOINTS = 2
+NEAR_CHAIN_CLEARANCE_M = 5e-3
 #: The backends that take the family.
 SELF_COLLISION_BACKENDS: tuple[str, ...] = ("banded",)
 
@@ -155,6 +165,10 @@ class SelfCollisionModel:
             kin, np.zeros(self.n_pairs, int), every, np.ones(self.n_pairs)
         )[0]
         self.clearance = np.minimum(self.margin_m, 0.5 * np.maximum(self.rest_distance, 0.0))
+        # joints between the pair's two bodies (moving one and not the other)
+        self.n_between = (self.ancestor[self.body[:, 0]] ^ self.ancestor[self.body[:, 1]]).sum(1)
+        near = self.n_between <= NEAR_CHAIN_JOINTS
+        self.clearance[near] = np.minimum(self.clearance[near], NEAR_CHAIN_CLEARANCE_M)
         self.detect = self.clearance + DETECT_BUFFER_M
 
     @property
@@ -305,18 +319,15 @@ class SelfCollisionModel:
         return np.divmod(both, self.n_pairs)
 
     def update(self, lin: Linearisation, X: np.ndarray, P: np.ndarray, mu: np.ndarray,
-               move_tol: float = MOVE_TOL) -> Linearisation:  # fmt: skip
-        """The rows at X. A row that cannot be active there (no multiplier, and its exact
-        clearance when the narrow phase last ran on it exceeds how far its two geoms have
-        moved relative to each other since: ``_moved_by``, from the two bodies' relative
-        pose then and now), or whose geoms have not moved, is carried with the bodies
-        (``track``); the others run the narrow phase again (a row that can be active is
-        always exact: carried rows drift from the exact distance by a few mm over a cm of
-        motion, and a solver converging on them failed its exact test again and again), and
-        so do the new pairs of the frames whose variables moved by more than ``move_tol``
-        since the broad phase last ran there (but not the narrow phase's earlier misses that
-        are still farther than the detection range by more than their geoms moved since:
-        ``slack``)."""
+               move_tol: float = MOVE_TOL, track_tol: float = TRACK_TOL_M) -> Linearisation:  # fmt: skip
+        """The rows at X. A row whose two geoms moved relative to each other by at most
+        ``track_tol`` since the narrow phase last ran on it (``_moved_by``: from the two
+        bodies' relative pose then and now), or that cannot be active (no multiplier, and
+        its exact clearance then exceeds that motion), is carried with the bodies
+        (``track``); the others run the narrow phase again, and so do the new pairs of the
+        frames whose variables moved by more than ``move_tol`` since the broad phase last
+        ran there (but not the narrow phase's earlier misses that are still farther than
+        the detection range by more than their geoms moved since: ``slack``)."""
         X = X.copy()
         moved = np.abs(X - lin.X_exact).max(axis=1) > move_tol
         frames = np.union1d(np.flatnonzero(moved), lin.frame)
@@ -326,7 +337,7 @@ class SelfCollisionModel:
         at = np.searchsorted(frames, lin.frame)  # each row's kin frame
         drift = self._moved_by(lin.pair, lin.rel_R, lin.rel_p, *self._relative(kin, at, lin.pair))
         idle = (mu[lin.frame, lin.pair] <= 0) & (lin.c_exact > drift)
-        carried = (drift <= 0.0) | idle
+        carried = (drift <= track_tol) | idle
         slack, body_R, body_p = lin.slack.copy(), lin.body_R.copy(), lin.body_p.copy()
         mf = np.flatnonzero(moved)
         mk = np.searchsorted(frames, mf)  # the moved frames' kin frames
@@ -366,7 +377,7 @@ class SelfCollisionModel:
         phase; what is carried is bounded there by its exact distance minus how far its
         geoms moved since. What a solver's convergence test reads (instead of a fresh
         ``linearise``, which runs the narrow phase on every candidate again)."""
-        return self.update(lin, X, P, mu, move_tol=0.0)
+        return self.update(lin, X, P, mu, move_tol=0.0, track_tol=0.0)
 
     def track(self, lin: Linearisation, X: np.ndarray, P: np.ndarray) -> Linearisation:
         """The rows of ``lin`` re-evaluated at X with their witness points carried by the

@@ -1,4 +1,4 @@
-"""Benchmark: realtime factor of PD tracking in MuJoCo, without rendering, on one core.
+"""Benchmark: realtime factor of PD tracking and of the whole-body controller in MuJoCo, per core.
 
 For both robots: the rest pose held for ``--seconds`` (free, assisted and fixed base), a
 two-arm shoulder sine (free base), and a real retargeted clip: ``--clip`` (default CMU
@@ -6,7 +6,10 @@ two-arm shoulder sine (free base), and a real retargeted clip: ``--clip`` (defau
 ``--work`` (cached after the first run), validated assisted (upright throughout) and free
 without ``stop_on_fall`` (the robot falls and lies on the floor: contacts everywhere).
 Every free-base case also runs with ``controller: wbc`` (the whole-body controller, one QP
-per 2 ms step = 500 Hz, stopped at a fall): its goal is >= 5x realtime per core on G1.
+per 2 ms step = 500 Hz, stopped at a fall): its goal is >= 5x realtime per core on G1. Its
+rows split the CPU time per step into the controller's (``controller_us_cpu``) and the rest
+(MuJoCo's ``mj_step`` and the loop: ``sim_us_cpu``), and a second table puts each wbc row
+beside the PD row of the same case.
 The realtime factor is simulated seconds per second of the stepping loop (model
 compilation and metrics excluded; printed separately), by the wall clock and by this
 process's CPU time (``_cpu``): on a machine shared with other jobs the CPU time is the
@@ -92,9 +95,19 @@ def bench(
     sm = build_model(robot, mode, kp, kd, q0[:3], q0[3:7], timestep_s=timestep_s)
     ref = sample_reference(traj, sm.model.opt.timestep)
     ctrl = None
+    controller_cpu = [0.0]
     if wbc:  # the stage's own construction (model, targets, stance schedule)
         params = ValidateParams(mode=mode, controller="wbc", timestep_s=timestep_s)
         ctrl = whole_body_controller(robot, traj, sm, ref, params, Path(name))
+        step = ctrl.step
+
+        def timed_step(*args):  # the controller's share of the loop's CPU time
+            c0 = time.process_time()
+            out = step(*args)
+            controller_cpu[0] += time.process_time() - c0
+            return out
+
+        ctrl.step = timed_step
     build_s = time.perf_counter() - t0
     stop = (0.3, 1.0) if stop_on_fall else None
     log = simulate(
@@ -103,6 +116,13 @@ def bench(
     )  # fmt: skip
     t1 = time.perf_counter()
     m = compute_metrics(robot, sm, log, ref.at(log.step_index))
+    split = {}
+    if wbc:
+        controller_us = 1e6 * controller_cpu[0] / log.n_steps
+        split = {
+            "controller_us_cpu": round(controller_us, 1),
+            "sim_us_cpu": round(1e6 * log.cpu_s / log.n_steps - controller_us, 1),
+        }
     return {
         "robot": robot.name,
         "case": name,
@@ -118,12 +138,31 @@ def bench(
         "build_s": round(build_s, 3),
         "metrics_s": round(time.perf_counter() - t1, 3),
         "fell": m["fell"],
+        **split,
     }
+
+
+def wbc_beside_pd(rows: list[dict]) -> None:
+    """Print each wbc row beside the PD row of the same robot, case, mode and step."""
+    print(
+        "\nrobot | case | PD realtime (CPU) | wbc realtime (CPU) | PD / wbc"
+        " | wbc us per step: controller | mj_step + loop | wbc fell"
+    )
+    key = ("robot", "case", "mode", "dt_s")
+    pd = {tuple(r[k] for k in key): r for r in rows if r["controller"] == "pd"}
+    for w in (r for r in rows if r["controller"] == "wbc"):
+        p = pd[tuple(w[k] for k in key)]
+        ratio = p["realtime_factor_cpu"] / max(w["realtime_factor_cpu"], 1e-9)
+        print(
+            f"{w['robot']} | {w['case']} | {p['realtime_factor_cpu']} | "
+            f"{w['realtime_factor_cpu']} | {ratio:.1f} | {w['controller_us_cpu']} | "
+            f"{w['sim_us_cpu']} | {w['fell']}"
+        )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--seconds", type=float, default=5.0, help="simulated length of each case")
     ap.add_argument("--json", default=None, help="also write the rows to this file")
     ap.add_argument("--clip", type=Path, default=REPO / "datasets/cmu/bvh/131_01.bvh")
     ap.add_argument("--clip-start-s", type=float, default=2.0)
@@ -131,7 +170,11 @@ def main() -> None:
     ap.add_argument("--no-clip", action="store_true", help="skip the retargeted clip")
     ap.add_argument("--work", type=Path, default=Path("/tmp/motionforge_validate_bench"))
     ap.add_argument("--robots", nargs="+", default=list(ROBOTS))
-    ap.add_argument("--wbc-only", action="store_true", help="skip the MJCF-step PD rows")
+    ap.add_argument(
+        "--wbc-only",
+        action="store_true",
+        help="the wbc section only: wbc and PD at 2 ms (skip the MJCF-step PD rows)",
+    )
     args = ap.parse_args()
     clips = (
         {}
@@ -154,6 +197,7 @@ def main() -> None:
     print(" | ".join(cols))
     for r in rows:
         print(" | ".join(str(r[c]) for c in cols))
+    wbc_beside_pd(rows)
     print(json.dumps({"validate_bench": rows}))
     if args.json:
         with open(args.json, "w") as f:

@@ -1,9 +1,9 @@
 """Whole-body controller for ``validate`` (``controller: wbc``): task-space inverse dynamics.
 
-Every control step one QP (proxsuite, dense) over the joint-space accelerations ``qdd``
-(``nv``) and one 6-D contact wrench per foot ``w_f`` (force and moment at the sole centre,
-foot axes) -- the formulation of TSID (Del Prete et al.), which does not install here
-(docs/validation.md says why):
+Every control step one QP (solved to its exact optimum by ``wbc_qp.py``) over the
+joint-space accelerations ``qdd`` (``nv``) and one 6-D contact wrench per foot ``w_f``
+(force and moment at the sole centre, foot axes) -- the formulation of TSID (Del Prete et
+al.), which does not install here (docs/validation.md says why):
 
 * **equality**: the floating base's six rows of ``M qdd + h = S^T tau + J_c^T w``, i.e.
   ``M_b qdd + h_b = J_c,b^T w`` (the base is unactuated);
@@ -326,8 +326,8 @@ def _skew(p: np.ndarray) -> np.ndarray:
 def _wrench_rows(mu: float, half: np.ndarray, fmax: float) -> tuple[np.ndarray, np.ndarray]:
     """Rows ``C w`` (foot axes, at the sole centre) and their lower bounds for one foot's
     6-D wrench ``w = (f, m)``, every row ``lower <= C w <= 0``; the normal-force row comes
-    first (its bounds are set per step). Finite lower bounds (never active) keep
-    proxsuite's infeasibility test well-posed."""
+    first (its bounds are set per step). The lower bounds are finite but never active
+    (every row of the QP bounded on both sides)."""
     m = mu / np.sqrt(2.0)
     front, back, left, right = half
     yaw = m * YAW_LEVER_FRACTION * 0.5 * (front + back + left + right)

@@ -395,7 +395,8 @@ class WbcController:
         rows = [_wrench_rows(mu, frames.sole_half_m[f], FORCE_MAX_BW) for f in range(F)]
         per_foot = len(rows[0][0])
         n_in = (nv - 6) + per_foot * F
-        self.C, self.l, self.u = np.zeros((n_in, nx)), np.zeros(n_in), np.zeros(n_in)
+        self.qp = WbcQp(nx, 6, n_in)  # the QP's arrays, filled in place
+        self.Hq, self.g, self.A, self.b, self.C, self.l, self.u = self.qp.problem()
         r0 = nv - 6
         for f, (Cw, lw) in enumerate(rows):
             Cw = Cw * self.unit6  # on the scaled wrench; rows normalised (homogeneous cones)
@@ -404,7 +405,6 @@ class WbcController:
             self.C[sl, nv + 6 * f : nv + 6 * f + 6] = Cw
             self.l[sl] = lw
         self.fz_row = r0 + per_foot * np.arange(F)
-        self.A, self.b = np.zeros((6, nx)), np.zeros(6)
         self.neg_unit6 = -self.unit6  # the contact Jacobians enter A and C as -J_c^T
         self.foot_cols = [slice(nv + 6 * f, nv + 6 * f + 6) for f in range(F)]
 
@@ -431,13 +431,11 @@ class WbcController:
         self.Jw = np.zeros_like(self.Jv)
         self.wv_col = self.wv[:, None]  # a view: the weights as a column
         self.wb, self.JwTJw = np.zeros(self.n_rows), np.zeros((nv, nv))
-        self.Hq, self.g = self.H_const.copy(), np.zeros(nx)  # the wrench block is constant
+        self.Hq[:] = self.H_const  # the wrench block is constant
         self.H_const_q = self.H_const[:nv, :nv].copy()
         probe = model.createData()
         pin.computeAllTerms(model, probe, pin.neutral(model), np.zeros(nv))
         self.upper_only = not np.allclose(probe.M, probe.M.T)
-
-        self.qp = WbcQp(nv, F, per_foot)
 
         # per-step reference terms of the PD laws, e.g. com_acc + Kp com + Kd com_vel, so
         # that the loop only adds the measured part
@@ -572,7 +570,7 @@ class WbcController:
     def qp_problem(self) -> tuple[np.ndarray, ...]:
         """The last step's QP ``(H, g, A, b, C, l, u)``: minimise ``x^T H x / 2 + g^T x``
         subject to ``A x = b`` and ``l <= C x <= u``, ``x`` = (qdd, scaled wrenches)."""
-        return self.Hq, self.g, self.A, self.b, self.C, self.l, self.u
+        return self.qp.problem()
 
     def torques(self, x: np.ndarray) -> np.ndarray:
         """Joint torques (config order) of a solution ``x`` of the last step's QP:
@@ -702,7 +700,7 @@ class WbcController:
         np.subtract(self.tau_max_j, h[6:], out=u[:nj])
         l[self.fz_row] = np.where(stance, -FORCE_MAX_BW, 0.0)  # -f_z; swing feet: f_z = 0
 
-        x = self.qp.solve(Hq, g, A, self.b, C, l, u, stance)
+        x = self.qp.solve()
         ok = x is not None
         if ok:  # else: the last torques again (counted)
             self.tau = self.torques(x)

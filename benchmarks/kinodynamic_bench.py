@@ -65,6 +65,27 @@ def zmp_model_error(robot, qpos, fps: float, support, exact_zmp) -> tuple[float,
     return (float(d[ok].mean()), float(d[ok].max())) if ok.any() else (float("nan"),) * 2
 
 
+_BACKENDS: dict[tuple[str, str], object] = {}  # (robot, mode) -> a backend built once
+
+
+def backend_for(robot, mode: str):
+    """The backend of ``mode`` for ``robot``, built once per run: IPOPT's NLP is built per
+    window length, as within one long clip (None: ``retarget_nlp`` builds the banded one)."""
+    dynamics, _, solver = mode.partition("@")
+    if solver != "ipopt":
+        return None
+    if (robot.name, mode) not in _BACKENDS:
+        from stages.retarget.compiled import compiled_frame_model
+        from stages.retarget.solver import make_backend
+        from stages.retarget.solver.body import body_model
+        from stages.retarget.solver.zmp_banded import DynamicsModel
+
+        dyn = DynamicsModel(dynamics, body_model(robot, FPS, 0.02)) if dynamics != "none" else None
+        fm = compiled_frame_model(robot)
+        _BACKENDS[robot.name, mode] = make_backend(solver, fm, robot, None, dyn)
+    return _BACKENDS[robot.name, mode]
+
+
 def row(clip: str, robot_name: str, mode: str, motion, tmp: Path) -> dict:
     from stages.retarget.contacts import stance_schedule
     from stages.retarget.metrics import trajectory_metrics
@@ -76,7 +97,8 @@ def row(clip: str, robot_name: str, mode: str, motion, tmp: Path) -> dict:
 
     robot = load_robot(robot_name)
     dynamics, _, solver = mode.partition("@")
-    res = retarget_nlp(motion, robot, FPS, solver=solver or "banded", dynamics=dynamics)
+    res = retarget_nlp(motion, robot, FPS, solver=solver or "banded", dynamics=dynamics,
+                       backend=backend_for(robot, mode))  # fmt: skip
     n = len(res.qpos)
     km = trajectory_metrics(robot, res.qpos, FPS, res.targets.positions_m, res.contact)
     schedule = stance_schedule(robot, res.targets.human_feet_m, FPS)

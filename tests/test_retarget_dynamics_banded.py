@@ -173,3 +173,82 @@ def test_banded_merit_gradient_with_the_zmp_family(g1, window) -> None:
     M = band.dense()
     np.testing.assert_allclose(M, M.T)
     assert np.linalg.eigvalsh(M).min() > 0
+
+
+def test_flight_rows_vanish_on_a_ballistic_arc(g1) -> None:
+    """The rigid standing pose thrown along a parabola (a = (0, 0, -g)): the flight rows
+    are zero; carried at constant height instead, the vertical row is the whole weight
+    (one body weight times the lever)."""
+    bm = body_model(g1, FPS, 0.02)
+    traj = standing_trajectory(g1, 10 / FPS, fps=FPS)
+    t = np.arange(10) / FPS
+    qpos = traj.qpos[:10].copy()
+    qpos[:, 0] += 0.8 * t
+    qpos[:, 2] += 2.0 * t - 0.5 * 9.81 * t**2
+    X, P = frame_variables(g1, qpos)
+    P[:, bm.pelvis] = X[:, :3]
+    win = type("Win", (), {"P": P, "support": np.zeros((10, len(bm.point_foot)), bool)})()
+    fam = ZmpFamily(DynamicsModel("zmp", bm))
+    Pn = len(bm.point_foot)
+    rows = fam.rows(X, win)
+    assert (rows.kind[:, Pn + 3 :] == EQUALITY).all() and (rows.kind[:, : Pn + 3] == ABSENT).all()
+    np.testing.assert_allclose(rows.c[:, Pn + 3 :], 0.0, atol=1e-9)
+    X2, _ = frame_variables(g1, traj.qpos[:10])
+    rows = fam.rows(X2, win)
+    np.testing.assert_allclose(rows.c[:, Pn + 3 : Pn + 5], 0.0, atol=1e-9)
+    np.testing.assert_allclose(rows.c[:, Pn + 5], bm.lever_m, rtol=1e-9)
+
+
+def test_static_stance_rows_hold_and_the_residual_is_zero(g1) -> None:
+    """Standing still on both feet: the needed force is one body weight straight up, the
+    ZMP (at the COM's ground projection) is inside every hull edge, and the dynamics
+    stage's contact forces supply the needed wrench exactly (zero residual)."""
+    from stages.robot.dynamics import inverse_dynamics
+
+    bm = body_model(g1, FPS, 0.02)
+    traj = standing_trajectory(g1, 10 / FPS, fps=FPS)
+    X, P = frame_variables(g1, traj.qpos[:10])
+    P[:, bm.pelvis] = X[:, :3]
+    win = type("Win", (), {"P": P, "support": np.ones((10, len(bm.point_foot)), bool)})()
+    rows = ZmpFamily(DynamicsModel("zmp", bm)).rows(X, win)
+    wr = needed_wrench(bm, X, P)
+    np.testing.assert_allclose(wr.w[:, :3], [[0.0, 0.0, 1.0]] * 8, atol=1e-9)
+    edges = rows.kind[:, : len(bm.point_foot)] == INEQUALITY
+    assert edges.sum(axis=1).min() >= 3 and (rows.c[:, : len(bm.point_foot)][edges] > 0).all()
+    dyn = inverse_dynamics(g1, traj.qpos, FPS, schedule=(np.ones((len(traj.qpos), 2), bool),
+                                                          ("left", "right")))  # fmt: skip
+    assert np.abs(dyn.residual_wrench[1:-1]).max() < 1e-6 * dyn.weight_n
+
+
+@pytest.mark.slow
+def test_zmp_retarget_of_a_jump_converges(g1) -> None:
+    """``dynamics: zmp`` on the banded solver, CMU 01_01's first 2.5 s (a 0.5-s jump):
+    every window converges, the family holds by its own measure, the COM follows the
+    ballistic arc in flight and the dynamics stage's residual force is small."""
+    import sys
+    import tempfile
+
+    from stages.retarget.contacts import stance_schedule
+    from stages.retarget.solve import retarget_nlp
+    from stages.retarget.solver.zmp import support_schedule
+    from stages.robot.dynamics import dynamics_metrics, inverse_dynamics
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from shipped_clips import ingest
+
+    with tempfile.TemporaryDirectory() as td:
+        m = ingest("01_01", Path(td))
+    n = int(2.5 * m.fps)
+    m = m.replace(root_pos=m.root_pos[:n], rotations=m.rotations[:n])
+    res = retarget_nlp(m, g1, FPS, dynamics="zmp")
+    assert res.converged and res.max_violation["zmp_m"] <= 1e-3
+    schedule = stance_schedule(g1, res.targets.human_feet_m, FPS)
+    support = support_schedule(g1, *schedule)
+    flight = ~support.any(axis=1)
+    assert flight.sum() >= 10
+    acc = point_mass_zmp(body_model(g1, FPS, 0.02), *frame_variables(g1, res.qpos))[1]
+    inner = flight.copy()
+    inner[[0, -1]] = False
+    np.testing.assert_allclose(acc[inner], [[0.0, 0.0, -9.81]] * inner.sum(), atol=1.0)
+    dm = dynamics_metrics(inverse_dynamics(g1, res.qpos, FPS, 0.8, schedule), g1.joint_names)
+    assert dm["residual_force_mean_bw"] <= 0.05

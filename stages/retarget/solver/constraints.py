@@ -12,8 +12,9 @@ by these measures on the frames it was free to move (not by its own stopping tes
 * ``position_rad``: joint angles outside their limits, rad;
 * ``stance_m``: horizontal motion of a stance foot keypoint between two contact frames, m;
 * ``zmp_m`` (only with ``dynamics: zmp``, ``zmp.py``): the point-mass multi-body ZMP's
-  distance outside the shrunk support polygon in contact frames, or in flight the COM's
-  deviation from the ballistic acceleration times dt^2, m;
+  distance outside the shrunk support polygon in contact frames (times the vertical force
+  in body weights where that is below one: the unsupported moment over the weight), or in
+  flight the COM's deviation from the ballistic acceleration times dt^2, m;
 * ``self_collision_m`` (only with ``self_collision``, ``selfcollision.py``): how far a pair of
   the robot's own collision geoms is inside its clearance (exact MuJoCo distances), m.
 

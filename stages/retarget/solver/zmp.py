@@ -219,8 +219,11 @@ def point_mass_zmp(bm: BodyModel, X: np.ndarray, P: np.ndarray) -> tuple[np.ndar
 
 def violation(bm: BodyModel, X: np.ndarray, P: np.ndarray, support: np.ndarray) -> np.ndarray:
     """(W,) per frame: the ZMP's distance outside the hull of the shrunk sole points in
-    contact (m), or in flight the COM acceleration's distance from (0, 0, -g) x dt^2 (m of
-    deviation per frame)."""
+    contact (m) times the vertical force in body weights when that is below one (the
+    moment about the polygon the floor cannot supply, over the weight: as the force
+    vanishes at a take-off the ZMP runs off to infinity while that moment goes to zero),
+    or in flight the COM acceleration's distance from (0, 0, -g) x dt^2 (m of deviation per
+    frame)."""
     zmp, acc, S = point_mass_zmp(bm, X, P)
     out = np.zeros(len(X))
     for t in range(1, len(X) - 1):
@@ -229,8 +232,9 @@ def violation(bm: BodyModel, X: np.ndarray, P: np.ndarray, support: np.ndarray) 
             dz = acc[t, 2] + GRAVITY_M_S2
             if dz < 0:  # the floor would have to pull
                 out[t] = -dz / bm.fps**2
-            else:
-                out[t] = distance_outside_polygon(zmp[t], convex_hull(S[t, on, :2]))
+            elif dz > 0:
+                outside = distance_outside_polygon(zmp[t], convex_hull(S[t, on, :2]))
+                out[t] = outside * min(1.0, dz / GRAVITY_M_S2)
         else:
             out[t] = np.linalg.norm(acc[t] - [0.0, 0.0, -GRAVITY_M_S2]) / bm.fps**2
     return out

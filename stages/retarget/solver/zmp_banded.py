@@ -16,11 +16,18 @@ rows a Gauss-Newton model can follow:
 * in flight the needed force is zero (a ballistic COM), three equalities.
 
 Row slot ``j`` is the hull edge that starts at sole point ``j``, so a row keeps its
-multiplier while the hull keeps its vertices (stance feet do not slide). Units: the edge
-rows m (times the vertical force in body weights), the flight and ``f_z`` rows the COM's
-deviation from the ballistic second difference (m per frame^2), as the ``zmp_m`` measure
-(``constraints.py``); the tolerance is half the measure's (the edge rows' force factor
-may be below one).
+multiplier while the hull keeps its vertices (stance feet do not slide). Units: every row
+is body weights x m: the edge rows the ZMP's distance inside the edge (m) times the
+vertical force (body weights), i.e. the moment about the edge the floor supplies, the
+flight and ``f_z`` rows the needed force (body weights) times the standing COM height
+``l``. One unit for all rows gives them one stiffness per unit of COM acceleration: a
+flight row in m per frame^2 of COM (the ``zmp_m`` measure's unit) would be ``l fps^2 / g``
+(~50) times softer than the edge rows, whose ZMP moves by that much per unit of it, and
+the augmented Lagrangian then needs hundreds of multiplier updates to lift a jump's COM
+onto its ballistic arc against the tracking (CMU 01_01). The tolerance is half the
+``zmp_m`` measure's (``constraints.py``: the ZMP's distance outside times the vertical
+force when it is below one body weight; the COM's ballistic error in m per frame^2,
+which a flight row within tolerance meets ~50 times over).
 """
 
 from __future__ import annotations
@@ -31,7 +38,6 @@ import numpy as np
 
 from stages.retarget.solver.body import BodyModel, Wrench, needed_wrench
 from stages.retarget.solver.families import EQUALITY, INEQUALITY, Rows
-from stages.robot.dynamics import GRAVITY_M_S2
 
 #: Sole points closer than this (m) are one point of the support polygon.
 SAME_POINT_M = 1e-6
@@ -95,12 +101,12 @@ class ZmpFamily:
         on = np.asarray(win.support[1:-1], bool)
         contact = on.any(axis=1)
         fl = ~contact  # flight: the contact force is zero
-        per_frame = GRAVITY_M_S2 / self.dm.body.fps**2  # body weights -> COM m per frame^2
-        c[fl, P + 3 :] = wr.w[fl, :3] * per_frame
-        D[fl, P + 3 :, :3] = np.eye(3) * per_frame
+        lever = self.dm.body.lever_m  # body weights -> the edge rows' unit
+        c[fl, P + 3 :] = wr.w[fl, :3] * lever
+        D[fl, P + 3 :, :3] = np.eye(3) * lever
         kind[fl, P + 3 :] = EQUALITY
-        c[contact, P + 2] = wr.w[contact, 2] * per_frame  # f_z >= 0
-        D[contact, P + 2, 2] = per_frame
+        c[contact, P + 2] = wr.w[contact, 2] * lever  # f_z >= 0
+        D[contact, P + 2, 2] = lever
         kind[contact, P + 2] = INEQUALITY
         q = wr.kin.soles[1:-1, :, :2] - wr.origin[:, None, :2]  # (R, P, 2) from o
         if contact.any():

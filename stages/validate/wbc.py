@@ -91,7 +91,8 @@ WEIGHTS = {
 WRENCH_MOMENT_UNIT_M = 0.1  # moments are scaled by body weight x this lever
 SWITCH_DEBOUNCE_STEPS = 5  # a stance foot's switch must be off this many steps to drop it
 SUPPORT_REFRESH_STEPS = 25  # the support polygon is rebuilt this often (and on a switch)
-LANDING_DEPTH_M = 0.02  # a foot due in stance but not touching aims this far below its reference
+LANDING_DEPTH_M = 0.02  # a foot due in stance but not touching aims this far below the floor
+FLOOR_Z_M = 0.0  # validate's floor plane
 CATCH_HEIGHT_M = 0.06  # a swing foot this low is put down while the ZMP command is clamped
 OFFSET_TIME_CONSTANT_S = 0.1  # low-pass of the stance feet's offset from their reference
 FORCE_MAX_BW = 5.0  # bound of a foot's normal force, body weights (numerics only)
@@ -636,9 +637,11 @@ class WbcController:
             vel *= kd
             vel += drift
             bv[r : r + 3] = self.foot_ff[k, f] + kp * (off - p) - vel[:3]
-            if tg.stance[k, f]:  # due down but not touching: aim below the reference
-                e_p[2] -= LANDING_DEPTH_M
-                bv[r + 2] -= kp * LANDING_DEPTH_M
+            if tg.stance[k, f]:
+                # due down but not touching: straight down, to below the floor (a
+                # reference sole hovering above the floor would never land)
+                e_p[2] = FLOOR_Z_M - LANDING_DEPTH_M - p[2]
+                bv[r + 2] = kp * e_p[2] - vel[2]
             elif inside is not None and p[2] < CATCH_HEIGHT_M:
                 # the COM has left the support polygon and this foot is close to the
                 # floor: put it down (a recovery step) instead of following the reference

@@ -24,8 +24,8 @@ Inputs per step are what a robot has: joint positions and velocities, base pose 
 velocity, and per-foot contact switches. The reference's stance schedule (the trajectory's
 ``contacts`` or, without one, the soles' heights and speeds: ``stages.robot.dynamics``)
 says which feet should be in stance; a foot is a stance foot when it should be *and* its
-switch reports contact. A foot that should be down but is not yet aims 2 cm below its
-reference, so it lands. World-frame targets (feet, hands, the DCM plan) move with the
+switch reports contact. A foot that should be down but is not yet aims 2 cm below the
+floor, so it lands. World-frame targets (feet, hands, the DCM plan) move with the
 stance feet: they are shifted by the low-passed horizontal offset between the stance feet
 and their reference positions, so a robot that stepped a little off its reference keeps
 balancing about where its feet are.

@@ -74,7 +74,16 @@ class ValidateStage(TrajectoryStage):
         "video.mp4",
         "contact_sheet.png",
     )
-    libraries = ("numpy", "scipy", "mujoco", "pin", "matplotlib", "imageio-ffmpeg", "pyyaml")
+    libraries = (
+        "numpy",
+        "scipy",
+        "mujoco",
+        "pin",
+        "daqp",
+        "matplotlib",
+        "imageio-ffmpeg",
+        "pyyaml",
+    )
 
     def run(self, inputs: Inputs, params: ValidateParams, out_dir: Path) -> None:
         import dataclasses

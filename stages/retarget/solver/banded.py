@@ -754,6 +754,16 @@ def _shift(
     return Multipliers(*out, tuple(shifted(a, b) for a, b in zip(mu.family, new.family)))
 
 
+def _families_hold(families: tuple[BandedFamily, ...], X: np.ndarray, win: Window) -> bool:
+    """Every row of every family within its tolerance at X (held frames excepted)."""
+    for f in families:
+        rows = _masked(f.rows(X, win), f.span, win)
+        viol = _family_terms(rows, np.zeros_like(rows.c), 1.0)[2]
+        if viol.max(initial=0.0) > f.tol:
+            return False
+    return True
+
+
 class Banded:
     """The banded backend: multipliers of the overlapping frames carry to the next window."""
 
@@ -775,8 +785,14 @@ class Banded:
         n_kinematic, s_kinematic = 0, 0.0
         if self.families and o.kinematic_start:
             kin = carry._replace(family=()) if carry is not None else None
-            X0, _, first = solve_window(self.fm, X0, win, o, kin)
+            X0, mu0, first = solve_window(self.fm, X0, win, o, kin)
             n_kinematic, s_kinematic = first.iterations, first.seconds
+            if first.converged and _families_hold(self.families, X0, win):
+                # Every family row holds at the kinematic optimum: with zero multipliers
+                # for them it is the full NLP's solution too.
+                fam = Multipliers.zeros(len(X0), self.fm.nx, 0, 0, self.families).family
+                return X0, mu0._replace(family=fam), WindowInfo(CONVERGED, n_kinematic,
+                                                                s_kinematic, CONVERGED)  # fmt: skip
         X, mu, info = solve_window(self.fm, X0, win, o, carry, self.families)
         status = CONVERGED if info.converged else STALLED if info.stalled else MAX_ITER
         return X, mu, WindowInfo(status, n_kinematic + info.iterations, s_kinematic + info.seconds,

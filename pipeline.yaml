@@ -41,7 +41,7 @@ stages:
   retarget:   # Qinglong, the seed's robot
     uses: retarget
     input: [ingest, ingest_openloong, ingest_bandai, synthesize]
-    params: {robot: qinglong, fps: 30, self_collision: true}   # arms kept 1 cm off the body
+    params: {robot: qinglong, fps: 30, self_collision: true}   # arms kept 1 cm off the body (5 mm two joints apart)
   retarget_g1:
     uses: retarget
     input: [ingest, ingest_openloong, ingest_bandai, synthesize]

@@ -4,6 +4,7 @@ retarget of a real clip that self-collides without the family and not with it.""
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 import mujoco
@@ -235,3 +236,24 @@ def test_stage_refuses_the_family_on_other_solvers(clip: Motion, tmp_path: Path)
         RetargetStage().run(Inputs(item="c", paths={"c": tmp_path / "in"}, root=ROOT), params,
                             tmp_path / "out")  # fmt: skip
     assert not any((tmp_path / "out").iterdir())
+
+
+@pytest.mark.slow
+def test_two_workers_match_one_process_with_the_family() -> None:
+    """``workers: 2`` with the family on (two segments and a seam window) stays within a
+    mean 0.02 rad of the one-process solve, as without the family; before pairs two joints
+    apart were capped (G1's pelvis / hip-roll link crawling at a vanishing gradient) the two
+    ended in different local optima: 0.027 rad mean, 2.3 rad at most."""
+    from stages.retarget.solve import retarget_nlp
+
+    robot = load_robot("unitree_g1")
+    with tempfile.TemporaryDirectory() as tmp:
+        IngestStage().run(Inputs(item="c", paths={"c": ROOT / "datasets/cmu/bvh/131_01.bvh"},
+                                 root=ROOT), IngestStage.Params(drop_tpose=True), Path(tmp))  # fmt: skip
+        m = load_motion(tmp)
+    m = m.replace(root_pos=m.root_pos[100:900], rotations=m.rotations[100:900])  # 200 frames
+    one = retarget_nlp(m, robot, 30.0, self_collision=True)
+    two = retarget_nlp(m, robot, 30.0, workers=2, self_collision=True)
+    assert len(two.windows) == 3  # two segments and the seam
+    assert one.converged and two.converged
+    assert np.abs(two.qpos[:, 7:] - one.qpos[:, 7:]).mean() < 0.02

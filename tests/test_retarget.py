@@ -635,6 +635,7 @@ def test_parallel_segments_keep_constraints_across_seams(
     robot = robots["unitree_g1"]
     m = _slice(motions["131_01"], 100, 760)  # 190 frames at 30 fps: two segments of 95
     assert len(segments(190, 2, 30)) == 2 and len(segments(150, 2, 30)) == 1
+    json.dumps(segments(190, 2, 30))  # window stats carry them into metrics.json
     one = retarget_nlp(m, robot, 30.0)
     two = retarget_nlp(m, robot, 30.0, workers=2)
     seams = [w for w in two.windows if w.end - w.start == 60]

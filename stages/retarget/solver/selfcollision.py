@@ -9,7 +9,8 @@ GJK / EPA) must stay above the pair's clearance:
     c = d - clearance >= 0,   clearance = min(margin, d_rest / 2)
 
 (``d_rest``: the pair's distance at the rest pose, so a pair that is near at rest by design,
-e.g. two links of a wrist, is held to half of that instead of being pushed apart).
+e.g. two links of a wrist, is held to half of that instead of being pushed apart), and at
+most ``NEAR_CHAIN_CLEARANCE_M`` for two bodies at most two joints apart.
 
 The distances are non-linear, their set of near pairs changes with the motion, and an exact
 evaluation costs microseconds per pair, so the family is an active set linearised at a
@@ -18,10 +19,12 @@ spheres, from one ``mj_kinematics``) keeps the pairs within ``margin + DETECT_BU
 with a multiplier), and for those MuJoCo gives the distance and the witness points
 ``p_a``, ``p_b``; the row is ``c0 + dc/dx (x - x0)`` with ``dc/dx = n^T (J_b(p_b) - J_a(p_a))
 dq/dx`` (``n`` the unit vector from ``p_a`` to ``p_b`` times the sign of ``d``; point
-Jacobians from ``mj_jacBody``; ``dq/dx`` maps the frame variables onto MuJoCo's velocity
-coordinates). Frames with no near pair cost one ``mj_kinematics`` and a sphere test. A
-solver re-linearises at every multiplier update and judges convergence on exact distances
-(``violation``).
+Jacobians from MuJoCo's joint axes and anchors; ``dq/dx`` maps the frame variables onto MuJoCo's velocity
+coordinates). Frames with no near pair cost one ``mj_kinematics`` and a sphere test. At
+every trial point a solver moves the rows (``update``: carried with the bodies while their
+geoms moved little, exact again otherwise, new pairs where a frame moved) and judges
+convergence on rows that are exact wherever a pair could be within its clearance
+(``verify``); ``violation`` is a fresh exact measure.
 """
 
 from __future__ import annotations

@@ -204,7 +204,7 @@ def segments(t_total: int, workers: int, pad: int) -> list[tuple[int, int, int, 
     the frames it keeps see their neighbours, as the window overlap does.
     """
     n = max(1, min(workers, t_total // MIN_SEGMENT))
-    cuts = np.linspace(0, t_total, n + 1).round().astype(int)
+    cuts = np.linspace(0, t_total, n + 1).round().astype(int).tolist()  # ints for metrics.json
     return [(max(a - pad, 0), min(b + pad, t_total), a, b) for a, b in zip(cuts[:-1], cuts[1:])]
 
 

@@ -87,7 +87,9 @@ def run(robot: str, clip: str, motion, validate: bool, tmp: Path,  # noqa: ANN00
     if workers > 1:
         one, more = (_joints(tmp / f"{robot}_{clip}_on_{n}") for n in (1, workers))
         rows[2]["joint_diff_to_one_worker_rad"] = {
-            "mean": float(np.abs(more - one).mean()), "max": float(np.abs(more - one).max())}
+            "mean": float(np.abs(more - one).mean()),
+            "max": float(np.abs(more - one).max()),
+        }
     return rows
 
 
@@ -146,11 +148,21 @@ def table(rows: list[dict]) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=["qinglong", "unitree_g1"])
-    ap.add_argument("--clips", nargs="+", default=None,
-                    help="names among the shipped clips (default all) or, with --stress, the stress set's")
-    ap.add_argument("--stress", action="store_true", help="the stress set instead of the shipped clips")
-    ap.add_argument("--workers", type=int, default=1,
-                    help="> 1: also the family on with this many workers, and its difference to one")
+    ap.add_argument(
+        "--clips",
+        nargs="+",
+        default=None,
+        help="names among the shipped clips (default all) or, with --stress, the stress set's",
+    )
+    ap.add_argument(
+        "--stress", action="store_true", help="the stress set instead of the shipped clips"
+    )
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="> 1: also the family on with this many workers, and its difference to one",
+    )
     ap.add_argument("--max-seconds", type=float, default=None)
     ap.add_argument("--no-validate", dest="validate", action="store_false")
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "selfcollision_bench.json")
@@ -189,8 +201,10 @@ def main() -> int:
     for r in rows:
         if "joint_diff_to_one_worker_rad" in r:
             d = r["joint_diff_to_one_worker_rad"]
-            print(f"{r['clip']} {r['robot']} workers {r['workers']} vs 1 (family on): joint "
-                  f"difference mean {d['mean']:.4f} rad, max {d['max']:.3f} rad")
+            print(
+                f"{r['clip']} {r['robot']} workers {r['workers']} vs 1 (family on): joint "
+                f"difference mean {d['mean']:.4f} rad, max {d['max']:.3f} rad"
+            )
     args.json.write_text(json.dumps(rows, indent=1, default=float) + "\n")
     print(f"wrote {args.json}")
     return 0

@@ -122,12 +122,16 @@ def test_clearance_is_half_the_rest_distance_for_pairs_near_at_rest() -> None:
     robot = load_robot("unitree_g1")
     sc = self_collision_model(robot, 0.01)
     m = sc.model
-    near = np.array([_joints_between(m, *sc.body[k]) <= NEAR_CHAIN_JOINTS for k in range(sc.n_pairs)])
+    near = np.array(
+        [_joints_between(m, *sc.body[k]) <= NEAR_CHAIN_JOINTS for k in range(sc.n_pairs)]
+    )
     names = sc.pair_names()
     assert near[names.index("pelvis|right_hip_roll_link")]
     assert not near[names.index("left_shoulder_yaw_link|torso_link")]  # three joints apart
     cap = np.where(near, NEAR_CHAIN_CLEARANCE_M, np.inf)
-    np.testing.assert_allclose(sc.clearance, np.minimum(np.minimum(0.01, sc.rest_distance / 2), cap))
+    np.testing.assert_allclose(
+        sc.clearance, np.minimum(np.minimum(0.01, sc.rest_distance / 2), cap)
+    )
     assert (sc.rest_distance > 0).all()  # the rest pose is free of self-contact
     assert (sc.clearance < 0.01).any()  # G1's wrist links are 9.5 mm apart at rest
     np.testing.assert_allclose(sc.detect, sc.clearance + DETECT_BUFFER_M)

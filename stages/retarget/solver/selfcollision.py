@@ -19,8 +19,8 @@ spheres, from one ``mj_kinematics``) keeps the pairs within ``margin + DETECT_BU
 with a multiplier), and for those MuJoCo gives the distance and the witness points
 ``p_a``, ``p_b``; the row is ``c0 + dc/dx (x - x0)`` with ``dc/dx = n^T (J_b(p_b) - J_a(p_a))
 dq/dx`` (``n`` the unit vector from ``p_a`` to ``p_b`` times the sign of ``d``; point
-Jacobians from MuJoCo's joint axes and anchors; ``dq/dx`` maps the frame variables onto MuJoCo's velocity
-coordinates). Frames with no near pair cost one ``mj_kinematics`` and a sphere test. At
+Jacobians from MuJoCo's joint axes and anchors; ``dq/dx`` maps the frame variables onto
+MuJoCo's velocity coordinates). Frames with no near pair cost one ``mj_kinematics`` and a sphere test. At
 every trial point a solver moves the rows (``update``: carried with the bodies while their
 geoms moved little, exact again otherwise, new pairs where a frame moved) and judges
 convergence on rows that are exact wherever a pair could be within its clearance
@@ -197,7 +197,7 @@ class SelfCollisionModel:
         cb, ca = self.sphere[gb], self.sphere[ga]
         shift_b = np.einsum("nij,nj->ni", R1 - R0, cb) + p1 - p0
         # the first geom in the second body's frame: R^T (c - p)
-        shift_a = (np.einsum("nji,nj->ni", R1, ca - p1) - np.einsum("nji,nj->ni", R0, ca - p0))
+        shift_a = np.einsum("nji,nj->ni", R1, ca - p1) - np.einsum("nji,nj->ni", R0, ca - p0)
         return np.minimum(np.linalg.norm(shift_b, axis=1) + turn * self.radius[gb],
                           np.linalg.norm(shift_a, axis=1) + turn * self.radius[ga])  # fmt: skip
 

@@ -18,7 +18,9 @@ constraints (converged, ``max_violation`` of ground / velocity / self-collision,
 violations, frames under the floor). ``--stress``: the clips of the stress set
 (``benchmarks/stress_set.py``) instead of the shipped ones. ``--workers N``: a third run per
 clip, the family on with ``workers: N``, and its mean and largest joint difference to the
-one-process run (rad). JSON: ``benchmarks/selfcollision_bench.json``.
+one-process run (rad). JSON: ``benchmarks/selfcollision_bench.json`` (the committed runs:
+that file for the shipped clips, ``selfcollision_bench_stress.json`` for ``--stress``,
+``selfcollision_bench_workers.json`` for ``--clips 131_01 01_01 --workers 2 --no-validate``).
 """
 
 from __future__ import annotations

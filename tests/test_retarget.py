@@ -485,7 +485,8 @@ def _banded_case(robots: dict):  # noqa: ANN202
     z3 = np.zeros((rows, 3))
     lin = Linearisation(X.copy(), np.sort(rng.integers(0, w, rows)), rng.integers(0, n_pairs, rows),
                         1e-3 * rng.normal(size=rows), rng.normal(size=(rows, nx)), z3, z3, z3,
-                        np.zeros((rows, nx - 6)), np.zeros(rows), X, np.zeros((w, n_pairs)))  # fmt: skip
+                        np.zeros((rows, 3, 3)), z3, np.zeros(rows), X, np.zeros((w, n_pairs)),
+                        np.zeros((w, 0, 3, 3)), np.zeros((w, 0, 3)))  # fmt: skip
     ev = B._evaluate(fm, X, pr)
     tm = B._terms(X, ev, pr, mu, o, lin)
     band = B._Band(w, nx)

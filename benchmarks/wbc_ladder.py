@@ -105,7 +105,11 @@ def single_step_trajectory(
         goal_com = (1 - a2[i]) * goal_com + a2[i] * (landed_mid + (com0[:2] - mid[:2]))
         targets = [feet0[0].copy(), feet0[1].copy()]
         targets[sw].translation = feet0[sw].translation + np.array([step_m * s[i], 0.0, bump[i]])
-        for _ in range(100):  # base over the COM goal, legs to the soles (base fixed)
+        # base over the COM goal, legs to the soles (base fixed), until both hold at the
+        # same q: the foot error is measured after the last COM shift, so no frame keeps
+        # a partly converged shift (which alternated from frame to frame: a zig-zag at
+        # half the frame rate in the base and legs, ~2 m/s^2 of COM acceleration)
+        for _ in range(200):
             pin.framesForwardKinematics(model, data, q)
             err, jac = [], []
             for f, goal in zip(frames, targets):
@@ -113,6 +117,10 @@ def single_step_trajectory(
                 J = pin.computeFrameJacobian(model, data, q, f, pin.ReferenceFrame.LOCAL)
                 jac.append(J[:, leg_v])
             e, J = np.concatenate(err), np.vstack(jac)
+            com = pin.centerOfMass(model, data, q)
+            shift = goal_com - com[:2]
+            if np.abs(e).max() < 1e-9 and np.abs(shift).max() < 1e-9:
+                break
             dq = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(len(e)), e)
             dq *= min(1.0, 0.1 / max(np.abs(dq).max(), 1e-12))  # no jump across a singularity
             v = np.zeros(model.nv)
@@ -121,9 +129,8 @@ def single_step_trajectory(
             q[7:] = np.clip(q[7:], lower, upper)  # a knee bends the way its limits allow
             com = pin.centerOfMass(model, data, q)
             q[:2] += goal_com - com[:2]
-            if np.abs(e).max() < 1e-7:
-                break
         assert np.abs(e).max() < 1e-5, f"single-step IK did not converge at frame {i}"
+        assert np.abs(shift).max() < 1e-5, f"single-step COM did not converge at frame {i}"
         qpos[i, :3] = q[:3]
         qpos[i, 3] = q[6]
         qpos[i, 4:7] = q[3:6]

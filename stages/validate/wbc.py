@@ -68,6 +68,7 @@ if TYPE_CHECKING:
 # foot damped at 10 Hz fights the floor's own compliance and the loop diverges within 20 ms.
 BANDWIDTH_HZ = {
     "foot": 4.0,
+    "stance": 4.0,  # stance feet: sole normal back onto the reference's, velocity damped
     "posture": 3.0,
     "hand": 2.0,
     "base": 2.0,
@@ -324,6 +325,15 @@ def _skew(p: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def planned_cop_half_m(frames: Frames) -> np.ndarray:
+    """(F, 4) the rectangle each stance foot's planned centre of pressure stays in: the
+    ankle-limited sole (``Frames.cop_half_m``) shrunk by the commanded ZMP's margin
+    (``COMMAND_MARGIN_FRACTION``), so a planned CoP is never on the sole's edge, where
+    MuJoCo's soft floor tips the foot (and the QP, whose stance feet are rigid, keeps
+    planning about a foot that has rolled onto its edge)."""
+    return (1.0 - COMMAND_MARGIN_FRACTION) * frames.cop_half_m
+
+
 def _wrench_rows(mu: float, half: np.ndarray, fmax: float) -> tuple[np.ndarray, np.ndarray]:
     """Rows ``C w`` (foot axes, at the sole centre) and their lower bounds for one foot's
     6-D wrench ``w = (f, m)``, every row ``lower <= C w <= 0``; the normal-force row comes
@@ -393,7 +403,8 @@ class WbcController:
         self.unit6 = np.array([weight] * 3 + [weight * WRENCH_MOMENT_UNIT_M] * 3)
 
         # inequalities: joint torques (nv - 6 rows), then per foot its wrench rows
-        rows = [_wrench_rows(mu, frames.sole_half_m[f], FORCE_MAX_BW) for f in range(F)]
+        cop_half = planned_cop_half_m(frames)
+        rows = [_wrench_rows(mu, cop_half[f], FORCE_MAX_BW) for f in range(F)]
         per_foot = len(rows[0][0])
         n_in = (nv - 6) + per_foot * F
         self.qp = WbcQp(nx, 6, n_in)  # the QP's arrays, filled in place
@@ -413,6 +424,7 @@ class WbcController:
         gains = {k: _pd(k) for k in BANDWIDTH_HZ}
         self.kp = {k: g[0] for k, g in gains.items()}
         self.kd = {k: g[1] for k, g in gains.items()}
+        self.kp_stance, self.kd_stance = self.kp["stance"], self.kd["stance"]
         self.k_momentum = 2.0 * np.pi * BANDWIDTH_HZ["momentum"]  # a first-order loop
         self.k_dcm = 2.0 * np.pi * BANDWIDTH_HZ["dcm"]
         self.w_base, self.w_post = WEIGHTS["base"], WEIGHTS["posture"]
@@ -581,6 +593,22 @@ class WbcController:
         tau_v += self.h[6:]
         return tau_v[self.vi_j]  # Pinocchio v order -> config order
 
+    def _stance_foot_reference(
+        self, k: int, f: int, J: np.ndarray, drift: np.ndarray, out: np.ndarray
+    ) -> None:
+        """The stance foot's task acceleration (world-aligned, at the sole centre) into
+        ``out``: ``-drift`` plus a critically damped pull of the sole's normal back onto
+        the reference sole's normal (roll and pitch only: a yaw offset is the floor's
+        business) and damping of the foot's velocity."""
+        np.negative(drift, out=out)
+        kp, kd = self.kp_stance, self.kd_stance
+        vel = J @ self.v
+        n_ref = self.tg.foot_rot[k, f, :, 2]
+        n = self.sole_rot[f][:, 2]
+        tilt = np.cross(n, n_ref)  # rotation vector taking n onto n_ref (small angles)
+        out[:3] -= kd * vel[:3]
+        out[3:] += kp * tilt - kd * vel[3:]
+
     def step(self, k: int, qpos: np.ndarray, qvel: np.ndarray, touching: np.ndarray) -> np.ndarray:
         """Joint torques (config order) for step ``k`` from the measured state and the
         feet's contact switches."""
@@ -627,8 +655,8 @@ class WbcController:
             np.multiply(JcT[6:], self.neg_unit6, out=C[:nj, cols])
             r = 6 * f
             Jv[r : r + 6] = J
-            if stance[f]:  # stance: zero acceleration
-                np.negative(drift, out=bv[r : r + 6])
+            if stance[f]:
+                self._stance_foot_reference(k, f, J, drift, bv[r : r + 6])
                 wv[r : r + 6] = self.w_contact
                 continue
             p = sole_pos[f]

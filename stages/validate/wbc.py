@@ -327,11 +327,12 @@ def _skew(p: np.ndarray) -> np.ndarray:
 
 def planned_cop_half_m(frames: Frames) -> np.ndarray:
     """(F, 4) the rectangle each stance foot's planned centre of pressure stays in: the
-    ankle-limited sole (``Frames.cop_half_m``) shrunk by the commanded ZMP's margin
-    (``COMMAND_MARGIN_FRACTION``), so a planned CoP is never on the sole's edge, where
-    MuJoCo's soft floor tips the foot (and the QP, whose stance feet are rigid, keeps
-    planning about a foot that has rolled onto its edge)."""
-    return (1.0 - COMMAND_MARGIN_FRACTION) * frames.cop_half_m
+    sole rectangle shrunk by the commanded ZMP's margin (``COMMAND_MARGIN_FRACTION``), so
+    a planned CoP is never on the sole's edge, where MuJoCo's soft floor tips the foot
+    (and the QP, whose stance feet are rigid, keeps planning about a foot that has rolled
+    onto its edge). Not the ankle-limited cut (``Frames.cop_half_m``, for the whole body
+    weight on one foot): the QP's torque rows bound the ankles exactly at any load."""
+    return (1.0 - COMMAND_MARGIN_FRACTION) * frames.sole_half_m
 
 
 def _wrench_rows(mu: float, half: np.ndarray, fmax: float) -> tuple[np.ndarray, np.ndarray]:
@@ -425,6 +426,7 @@ class WbcController:
         self.kp = {k: g[0] for k, g in gains.items()}
         self.kd = {k: g[1] for k, g in gains.items()}
         self.kp_stance, self.kd_stance = self.kp["stance"], self.kd["stance"]
+        self.floor_normal = np.array([0.0, 0.0, 1.0])
         self.k_momentum = 2.0 * np.pi * BANDWIDTH_HZ["momentum"]  # a first-order loop
         self.k_dcm = 2.0 * np.pi * BANDWIDTH_HZ["dcm"]
         self.w_base, self.w_post = WEIGHTS["base"], WEIGHTS["posture"]
@@ -594,18 +596,18 @@ class WbcController:
         return tau_v[self.vi_j]  # Pinocchio v order -> config order
 
     def _stance_foot_reference(
-        self, k: int, f: int, J: np.ndarray, drift: np.ndarray, out: np.ndarray
+        self, f: int, J: np.ndarray, drift: np.ndarray, out: np.ndarray
     ) -> None:
         """The stance foot's task acceleration (world-aligned, at the sole centre) into
         ``out``: ``-drift`` plus a critically damped pull of the sole's normal back onto
-        the reference sole's normal (roll and pitch only: a yaw offset is the floor's
-        business) and damping of the foot's velocity."""
+        the floor's (roll and pitch only: a yaw offset is the floor's business; not the
+        reference sole's, which a per-frame retarget may tilt) and damping of the foot's
+        velocity."""
         np.negative(drift, out=out)
         kp, kd = self.kp_stance, self.kd_stance
         vel = J @ self.v
-        n_ref = self.tg.foot_rot[k, f, :, 2]
         n = self.sole_rot[f][:, 2]
-        tilt = np.cross(n, n_ref)  # rotation vector taking n onto n_ref (small angles)
+        tilt = np.cross(n, self.floor_normal)  # rotation vector taking n onto it (small angles)
         out[:3] -= kd * vel[:3]
         out[3:] += kp * tilt - kd * vel[3:]
 
@@ -656,7 +658,7 @@ class WbcController:
             r = 6 * f
             Jv[r : r + 6] = J
             if stance[f]:
-                self._stance_foot_reference(k, f, J, drift, bv[r : r + 6])
+                self._stance_foot_reference(f, J, drift, bv[r : r + 6])
                 wv[r : r + 6] = self.w_contact
                 continue
             p = sole_pos[f]

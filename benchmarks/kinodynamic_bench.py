@@ -8,9 +8,10 @@ family's IPOPT form (``stages/retarget/solver/zmp.py``). Columns: keypoint error
 ``zmp_outside_max_m``, ``residual_force_mean_bw``, p95) by its own code on the output with
 its stance schedule, ``validate`` (free base) with ``controller: wbc``: passed and
 ``survived_s``, the solve's output frames per CPU-second (per core, the solving process)
-and whether it converged. Also the NLP's point-mass ZMP against the exact multi-body ZMP (RNEA) of the
-same output: their distance (mean, max over contact frames), the error of the family's
-approximation (links' rotational inertia omitted).
+and whether it converged. Also two body models' ZMP against the exact multi-body ZMP (RNEA)
+of the same output, their distance (mean, max over contact frames): point-mass links (the
+IPOPT form's, ``point_mass_zmp_err_*``) and with the links' rotational inertia (the banded
+family's, ``rigid_body_zmp_err_*``).
 
     OMP_NUM_THREADS=1 python benchmarks/kinodynamic_bench.py [--robots qinglong] [--clips 01_01]
         [--modes none zmp zmp@ipopt] [--start-s 0] [--seconds 4] [--json out.json]
@@ -49,15 +50,18 @@ def load_clip(clip: str, start_s: float, seconds: float, tmp: Path):
     return m.replace(root_pos=m.root_pos[a:b], rotations=m.rotations[a:b])
 
 
-def zmp_model_error(robot, qpos, fps: float, support, exact_zmp) -> tuple[float, float]:
-    """Mean and max distance (m) between the family's point-mass ZMP and the exact one
-    over the frames with contact and a defined exact ZMP."""
+def zmp_model_error(
+    robot, qpos, fps: float, support, exact_zmp, rotational: bool
+) -> tuple[float, float]:
+    """Mean and max distance (m) between the body model's ZMP (point masses, or with the
+    links' rotational inertia: the banded family's) and the exact one over the frames with
+    contact and a defined exact ZMP."""
     import numpy as np
 
     from stages.retarget.solver.body import body_model
     from stages.retarget.solver.zmp import frame_variables, point_mass_zmp
 
-    zm = body_model(robot, fps, 0.0)
+    zm = body_model(robot, fps, 0.0, rotational)
     X, P = frame_variables(robot, qpos)
     approx = point_mass_zmp(zm, X, P)[0]
     d = np.linalg.norm(approx - exact_zmp, axis=1)
@@ -80,7 +84,8 @@ def backend_for(robot, mode: str):
         from stages.retarget.solver.body import body_model
         from stages.retarget.solver.zmp_banded import DynamicsModel
 
-        dyn = DynamicsModel(dynamics, body_model(robot, FPS, 0.02)) if dynamics != "none" else None
+        body = body_model(robot, FPS, 0.02, rotational=False)  # IPOPT's form: point masses
+        dyn = DynamicsModel(dynamics, body) if dynamics != "none" else None
         fm = compiled_frame_model(robot)
         _BACKENDS[robot.name, mode] = make_backend(solver, fm, robot, None, dyn)
     return _BACKENDS[robot.name, mode]
@@ -104,9 +109,9 @@ def row(clip: str, robot_name: str, mode: str, motion, tmp: Path) -> dict:
     schedule = stance_schedule(robot, res.targets.human_feet_m, FPS)
     dyn = inverse_dynamics(robot, res.qpos, FPS, 0.8, schedule)
     dm = dynamics_metrics(dyn, robot.joint_names)
-    err_mean, err_max = zmp_model_error(
-        robot, res.qpos, FPS, support_schedule(robot, *schedule), dyn.zmp_m
-    )
+    support = support_schedule(robot, *schedule)
+    err = {rot: zmp_model_error(robot, res.qpos, FPS, support, dyn.zmp_m, rot)
+           for rot in (False, True)}  # fmt: skip
     traj = RobotTrajectory(FPS, robot.joint_names, res.qpos, robot.name,
                            robot.config.base_body, contacts=schedule[0],
                            foot_names=schedule[1])  # fmt: skip
@@ -124,8 +129,10 @@ def row(clip: str, robot_name: str, mode: str, motion, tmp: Path) -> dict:
         "zmp_outside_max_m": dm["zmp_outside_max_m"],
         "residual_force_mean_bw": dm["residual_force_mean_bw"],
         "residual_force_p95_bw": dm["residual_force_p95_bw"],
-        "point_mass_zmp_err_mean_m": err_mean,
-        "point_mass_zmp_err_max_m": err_max,
+        "point_mass_zmp_err_mean_m": err[False][0],
+        "point_mass_zmp_err_max_m": err[False][1],
+        "rigid_body_zmp_err_mean_m": err[True][0],
+        "rigid_body_zmp_err_max_m": err[True][1],
         "wbc_passed": wbc["passed"],
         "wbc_survived_s": wbc["survived_s"],
         "fps_solved_cpu": n / res.seconds["cpu"],
@@ -143,6 +150,7 @@ def warm_up(robot_name: str) -> None:
     robot = load_robot(robot_name)
     compiled_frame_model(robot)
     body_model(robot, FPS, 0.02)
+    body_model(robot, FPS, 0.0)
 
 
 def write(a: argparse.Namespace, rows: list[dict]) -> None:
@@ -182,6 +190,7 @@ def main() -> None:
                           f" zmp_out {x['zmp_outside_pct']:5.1f}% max {x['zmp_outside_max_m']:.3f}"
                           f" res {x['residual_force_mean_bw']:.3f} p95 {x['residual_force_p95_bw']:.3f}"
                           f" pm-err {x['point_mass_zmp_err_mean_m']:.4f}/{x['point_mass_zmp_err_max_m']:.4f}"
+                          f" rb-err {x['rigid_body_zmp_err_mean_m']:.4f}/{x['rigid_body_zmp_err_max_m']:.4f}"
                           f" wbc {'PASS' if x['wbc_passed'] else 'fail'} {x['wbc_survived_s']:5.2f}s"
                           f" {x['fps_solved_cpu']:6.1f} fr/cpu-s", flush=True)  # fmt: skip
 

@@ -127,7 +127,8 @@ def test_runner_clean_keeps_the_body_model_library_a_zmp_retarget_uses(window) -
     kinematic = RetargetStage.own_cache_files(P(robot="unitree_g1"), root)
     zmp = RetargetStage.own_cache_files(P(robot="unitree_g1", dynamics="zmp"), root)
     body = zmp - kinematic
-    assert len(body) == 2 and all(name.startswith("body_kin-unitree_g1-") for name in body)
+    assert len(body) == 4 and all(name.startswith("body_") for name in body)
+    assert {name.split("-")[1] for name in body} == {"unitree_g1"}
     assert all((cache_dir() / name).exists() for name in body)
 
 
@@ -252,3 +253,29 @@ def test_zmp_retarget_of_a_jump_converges(g1) -> None:
     np.testing.assert_allclose(acc[inner], [[0.0, 0.0, -9.81]] * inner.sum(), atol=1.0)
     dm = dynamics_metrics(inverse_dynamics(g1, res.qpos, FPS, 0.8, schedule), g1.joint_names)
     assert dm["residual_force_mean_bw"] <= 0.05
+
+
+def test_body_model_zmp_is_the_exact_multi_body_zmp_on_a_real_trajectory() -> None:
+    """On the official Qinglong goose-step retarget (loong_retarget CSV, 120 -> 30 fps, 4 s)
+    the body model's ZMP with the links' rotational inertia is the ``dynamics`` stage's
+    exact (RNEA) ZMP up to the finite differences' error; point masses alone are not."""
+    from stages.retarget.csv_layouts import read_openloong_csv
+    from stages.robot.dynamics import inverse_dynamics
+
+    robot = load_robot("qinglong")
+    root = Path(__file__).resolve().parents[1]
+    csv = root / "datasets/loong_retarget/goose-step/goose-step184_Skeleton0.csv"
+    qpos = read_openloong_csv(csv, robot).qpos[1::4][:120]  # row 0 is the home keyframe
+    exact = inverse_dynamics(robot, qpos, FPS).zmp_m
+    X, P = frame_variables(robot, qpos)
+    err = {}
+    for rotational in (True, False):
+        zmp = point_mass_zmp(body_model(robot, FPS, 0.02, rotational), X, P)[0]
+        d = np.linalg.norm(zmp - exact, axis=1)
+        err[rotational] = d[np.isfinite(d)]
+    assert len(err[True]) > 100  # frames with contact and a defined ZMP
+    # measured: 0.2 mm median, 0.9 mm mean (12 mm at worst: the two finite-difference
+    # schemes, link positions here, joint velocities in the RNEA); point masses 1.1 / 1.7 mm
+    assert np.median(err[True]) < 0.5e-3 and err[True].mean() < 1.5e-3
+    assert np.median(err[False]) > 2 * np.median(err[True])
+    assert err[False].mean() > 1.5 * err[True].mean()

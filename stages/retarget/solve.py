@@ -199,7 +199,9 @@ def retarget_nlp(
         if dynamics not in DYNAMICS_BACKENDS:
             raise ValueError(unsupported(dynamics, solver))
         support = support_schedule(robot, *stance_schedule(robot, targets.human_feet_m, fps))
-        dyn = DynamicsModel(dynamics, body_model(robot, fps, zmp_margin_m))
+        # the banded family's needed wrench has the links' rotational inertia, IPOPT's point masses
+        body = body_model(robot, fps, zmp_margin_m, rotational=solver == "banded")
+        dyn = DynamicsModel(dynamics, body)
     if self_collision and solver not in SELF_COLLISION_BACKENDS:
         raise ValueError(f"solver {solver!r} has no self_collision family; use solver: banded")
     sc = self_collision_model(robot, self_collision_margin_m) if self_collision else None

@@ -11,7 +11,7 @@ by these measures on the frames it was free to move (not by its own stopping tes
   fraction of the bound (0.003: 0.3 % over the bound, still under the URDF limit);
 * ``position_rad``: joint angles outside their limits, rad;
 * ``stance_m``: horizontal motion of a stance foot keypoint between two contact frames, m;
-* ``zmp_m`` (only with ``dynamics: zmp``, ``zmp.py``): the point-mass multi-body ZMP's
+* ``zmp_m`` (only with ``dynamics: zmp``, ``zmp.py``): the body model's multi-body ZMP's
   distance outside the shrunk support polygon in contact frames (times the vertical force
   in body weights where that is below one: the unsupported moment over the weight), or in
   flight the COM's deviation from the ballistic acceleration times dt^2, m;

@@ -10,9 +10,11 @@ t + 1 (so each constraint couples three neighbouring frames)::
 
     zmp_xy = sum_i m_i ((a_iz + g) p_ixy - p_iz a_ixy) / sum_i m_i (a_iz + g)
 
-(floor ``z = 0``). It omits the links' own rotational inertia (``I_i dw_i/dt``); the exact
-multi-body ZMP (``stages.robot.dynamics``, RNEA) includes it, and the benchmark
-``benchmarks/kinodynamic_bench.py`` measures the difference.
+(floor ``z = 0``). It omits the links' own rotational inertia (``d/dt R_i I_i R_i^T w_i``),
+which the banded form (``zmp_banded.py``, ``body.py``) and the exact multi-body ZMP
+(``stages.robot.dynamics``, RNEA) include; the benchmark ``benchmarks/kinodynamic_bench.py``
+measures both models against the exact one. ``violation`` (the ``zmp_m`` measure) judges
+each form by its own body model.
 
 **Inside the polygon** is written without the polygon: the ZMP is a convex combination of
 the shrunk sole points in contact, ``zmp = sum_j lambda_j s_j``, ``lambda_j >= 0``,
@@ -40,7 +42,8 @@ from typing import Any, NamedTuple
 import casadi as ca
 import numpy as np
 
-from stages.retarget.solver.body import BodyModel, kinematics, link_and_sole_expressions, mass_links
+from stages.retarget.solver.body import (BodyModel, kinematics, link_and_sole_expressions,
+                                         mass_links, spin_rate)
 from stages.robot.dynamics import (
     GRAVITY_M_S2,
     convex_hull,
@@ -197,8 +200,10 @@ def frame_variables(robot: Any, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def point_mass_zmp(bm: BodyModel, X: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Numeric ``(zmp (W, 2), com acceleration (W, 3), shrunk soles (W, P, 3))`` of X (W, nx);
-    the ZMP and acceleration are NaN on the first and last frame."""
+    """Numeric ``(zmp (W, 2), com acceleration (W, 3), shrunk soles (W, P, 3))`` of X (W, nx):
+    the multi-body ZMP of ``bm`` (the links' rotational inertia in it unless ``bm`` is point
+    masses, ``body.body_model``); the ZMP and acceleration are NaN on the first and last
+    frame."""
     w = len(X)
     kin = kinematics(bm, X, P)
     L, S, m = kin.links, kin.soles, bm.masses
@@ -209,10 +214,11 @@ def point_mass_zmp(bm: BodyModel, X: np.ndarray, P: np.ndarray) -> tuple[np.ndar
         fz = (a[..., 2] + GRAVITY_M_S2) * m
         p = L[1:-1]
         tot = fz.sum(axis=1)
+        spin = spin_rate(bm, kin)[0]  # the links' rotational inertia (zero: point masses)
         with np.errstate(divide="ignore", invalid="ignore"):
             for k in range(2):
                 num = (fz * p[..., k] - m * p[..., 2] * a[..., k]).sum(axis=1)
-                zmp[1:-1, k] = num / tot
+                zmp[1:-1, k] = (num + (-1.0, 1.0)[k] * spin[:, 1 - k]) / tot
         acc[1:-1] = np.einsum("tlk,l->tk", a, m) / m.sum()
     return zmp, acc, S
 

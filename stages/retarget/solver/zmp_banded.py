@@ -1,8 +1,8 @@
 """The banded solver's ZMP family (``dynamics: zmp``): a contact wrench the floor can supply.
 
 ``body.needed_wrench`` gives the contact wrench that frames t - 1, t, t + 1 need at frame
-t (point-mass links, body weights); ``win.support`` (the stance schedule) the shrunk sole
-points in contact. ``ZmpFamily`` (``families.BandedFamily``) states "the ZMP is inside
+t (the links' masses and rotational inertia, body weights); ``win.support`` (the stance
+schedule) the shrunk sole points in contact. ``ZmpFamily`` (``families.BandedFamily``) states "the ZMP is inside
 their support polygon, the floor only pushes; in flight the COM is ballistic" as smooth
 rows a Gauss-Newton model can follow:
 
@@ -44,7 +44,7 @@ SAME_POINT_M = 1e-6
 
 
 class DynamicsModel(NamedTuple):
-    """What a window needs of ``dynamics: zmp``: the mode and the point-mass body (the
+    """What a window needs of ``dynamics: zmp``: the mode and the body model (the
     stance schedule is the window's ``support``)."""
 
     mode: str  # zmp

@@ -242,6 +242,17 @@ def test_stage_refuses_the_family_on_other_solvers(clip: Motion, tmp_path: Path)
     assert not any((tmp_path / "out").iterdir())
 
 
+def test_the_family_on_other_solvers_is_refused_at_load() -> None:
+    """The pipeline's load check names the param before any task runs."""
+    from stages.retarget.stage import RetargetStage
+
+    P = RetargetStage.Params
+    assert RetargetStage.check(P(robot="unitree_g1", self_collision=True), ROOT) == []
+    bad = RetargetStage.check(P(robot="unitree_g1", solver="fatrop", self_collision=True), ROOT)
+    assert [p.param for p in bad] == ["self_collision"]
+    assert "needs solver: banded" in bad[0].message and "fatrop" in bad[0].message
+
+
 @pytest.mark.slow
 def test_two_workers_match_one_process_with_the_family() -> None:
     """``workers: 2`` with the family on (two segments and a seam window) stays within a

@@ -63,6 +63,25 @@ def load_inputs(inputs: Inputs, robot_param: str) -> tuple[Any, Any]:
     return load_motion(npz), load_robot(robot_param, inputs.root)
 
 
+def solver_problems(params: RetargetParams) -> list[ParamProblem]:
+    """The constraint families ``params`` asks for that ``params.solver`` does not have."""
+    from stages.retarget.solver import unsupported
+    from stages.retarget.solver.selfcollision import SELF_COLLISION_BACKENDS
+
+    problems = []
+    why = unsupported(params.dynamics, params.solver)
+    if why:
+        problems.append(ParamProblem("dynamics", f"{why}; set params.solver"))
+    if params.self_collision and params.solver not in SELF_COLLISION_BACKENDS:
+        problems.append(ParamProblem(
+            "self_collision",
+            f"true needs solver: {' or '.join(SELF_COLLISION_BACKENDS)} (solver"
+            f" {params.solver} has no self_collision family); set params.solver or"
+            " params.self_collision: false",
+        ))  # fmt: skip
+    return problems
+
+
 class RetargetStage(Stage):
     """Retarget human motion onto a robot by windowed whole-trajectory optimisation."""
 
@@ -75,14 +94,9 @@ class RetargetStage(Stage):
 
     @classmethod
     def check(cls, params: RetargetParams, root: Path) -> list[ParamProblem]:
-        from stages.retarget.solver import unsupported
         from stages.robot.config import unknown_robots
 
-        problems = unknown_robots(params, root, "robot")
-        why = unsupported(params.dynamics, params.solver)
-        if why:
-            problems.append(ParamProblem("dynamics", f"{why}; set params.solver"))
-        return problems
+        return unknown_robots(params, root, "robot") + solver_problems(params)
 
     @classmethod
     def depends_on(cls, params: RetargetParams, root: Path) -> list[Path]:
@@ -118,15 +132,10 @@ class RetargetStage(Stage):
         from stages.retarget.mapping import MappingParamError
         from stages.retarget.metrics import dynamics_summary, trajectory_metrics
         from stages.retarget.solve import DEFAULT_WEIGHTS, retarget_nlp
-        from stages.retarget.solver.selfcollision import SELF_COLLISION_BACKENDS
         from stages.retarget.write import check_layout, write_item
 
-        if params.self_collision and params.solver not in SELF_COLLISION_BACKENDS:
-            raise StageError(
-                f"params.self_collision: true needs solver: {' or '.join(SELF_COLLISION_BACKENDS)}"
-                f" (solver {params.solver} has no self_collision family); set params.solver or"
-                " params.self_collision: false"
-            )
+        for problem in solver_problems(params):  # when run without the pipeline's load check
+            raise StageError(f"params.{problem.param}: {problem.message}")
         unknown = sorted(set(params.weights) - set(DEFAULT_WEIGHTS))
         if unknown:
             raise StageError(f"params.weights: unknown {unknown}; known: {sorted(DEFAULT_WEIGHTS)}")

@@ -320,11 +320,6 @@ class WbcLog(NamedTuple):
     solve_s: np.ndarray  # (N,) controller time per step (model terms + QP)
 
 
-def _skew(p: np.ndarray) -> np.ndarray:
-    x, y, z = p
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-
-
 def planned_cop_half_m(frames: Frames) -> np.ndarray:
     """(F, 4) the rectangle each stance foot's planned centre of pressure stays in: the
     sole rectangle shrunk by the commanded ZMP's margin (``COMMAND_MARGIN_FRACTION``), so

@@ -42,8 +42,13 @@ from typing import Any, NamedTuple
 import casadi as ca
 import numpy as np
 
-from stages.retarget.solver.body import (BodyModel, kinematics, link_and_sole_expressions,
-                                         mass_links, spin_rate)
+from stages.retarget.solver.body import (
+    BodyModel,
+    kinematics,
+    link_and_sole_expressions,
+    mass_links,
+    spin_rate,
+)
 from stages.robot.dynamics import (
     GRAVITY_M_S2,
     convex_hull,

@@ -61,6 +61,15 @@ def test_frames_cli_json() -> None:
     assert {b["body"] for b in out["collision_bounds"]} >= {"pelvis", "torso_link"}
 
 
+def test_frames_cli_stops_quietly_when_the_reader_leaves() -> None:
+    """`runner robot frames g1 | head`: a closed pipe ends the command with 141, no traceback."""
+    run = subprocess.Popen([sys.executable, "-m", "runner.cli", "robot", "frames", "unitree_g1"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT)  # fmt: skip
+    run.stdout.close()  # no reader: the first write fails with EPIPE
+    err = run.stderr.read().decode()
+    assert run.wait() == 141 and "Traceback" not in err, err
+
+
 def test_check_reports_a_bad_rest_pose(tmp_path: Path) -> None:
     """A rest pose outside the limits and inside the body fails `robot check` with a rest line."""
     src = ROOT / "robots" / "qinglong"
